@@ -1,0 +1,1 @@
+"""Benchmark commands (`mars bench ...`): they measure and print JSON; they are not tests."""

@@ -1,0 +1,23 @@
+"""The `mars` command. Each command family lives in its own module and registers here.
+
+Every user mistake (unknown name, malformed file) ends in one red line on stderr and exit code 2;
+no traceback. Commands that print data take `--json` for machines.
+"""
+
+from __future__ import annotations
+
+import typer
+
+from mars_skills.cli.common import bench_app
+from mars_skills.cli.sim import sim_app, tasks
+
+app = typer.Typer(
+    no_args_is_help=True,
+    add_completion=False,
+    help="MARS: model-based acquisition and retrieval of manipulation skills.",
+)
+app.add_typer(sim_app, name="sim")
+app.add_typer(bench_app, name="bench")
+app.command("tasks")(tasks)
+
+__all__ = ["app"]

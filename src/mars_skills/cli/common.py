@@ -1,0 +1,48 @@
+"""Shared pieces of the `mars` command: consoles, common options, the user-error guard."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Callable
+from functools import wraps
+from typing import Annotated, Any, TypeVar
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+
+from mars_skills.errors import MarsError
+
+out = Console()
+err = Console(stderr=True)
+F = TypeVar("F", bound=Callable[..., Any])
+
+bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks (print JSON with --json).")
+
+SceneOpt = Annotated[str, typer.Option("--scene", "-s", help="Scene name or path to a .toml file.")]
+RobotOpt = Annotated[
+    str | None, typer.Option("--robot", "-r", help="ur10, ur10e or rebel (default: the scene's).")
+]
+SeedOpt = Annotated[
+    int, typer.Option(help="Random seed (scene randomization and everything else).")
+]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")]
+
+
+def user_errors(fn: F) -> F:
+    """Turn MarsError into one clear line on stderr and exit status 2 (no traceback)."""
+
+    @wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except MarsError as e:
+            err.print(f"[bold red]error:[/] {escape(str(e))}", highlight=False, soft_wrap=True)
+            raise typer.Exit(2) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def print_json(data: Any) -> None:
+    sys.stdout.write(json.dumps(data, indent=2) + "\n")

@@ -1,0 +1,190 @@
+"""Gravity-aligned oriented boxes ("yaw boxes"): fitting to points, footprints, IoU, gaps.
+
+A `YawBox` has world-vertical z and is turned about z by `yaw_rad`; `extents_m` are full side
+lengths along its own x, y and z. Yaw is kept in [-π/4, π/4) (a box turned by 90° is the same
+box with x and y swapped), so equal boxes compare equal. Lengths in metres.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+_QUARTER = math.pi / 2
+
+
+@dataclass(frozen=True)
+class YawBox:
+    """center_m (3,), extents_m (3,) full lengths along box x, y and world z, yaw_rad."""
+
+    center_m: np.ndarray
+    extents_m: np.ndarray
+    yaw_rad: float
+
+    @property
+    def bottom_m(self) -> float:
+        return float(self.center_m[2] - self.extents_m[2] / 2)
+
+    @property
+    def top_m(self) -> float:
+        return float(self.center_m[2] + self.extents_m[2] / 2)
+
+    @property
+    def R_world_box(self) -> np.ndarray:
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    def footprint(self) -> np.ndarray:
+        """(4, 2) corners of the box seen from above, counter-clockwise."""
+        hx, hy = self.extents_m[0] / 2, self.extents_m[1] / 2
+        local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+        return local @ self.R_world_box[:2, :2].T + self.center_m[:2]
+
+    def corners(self) -> np.ndarray:
+        """(8, 3) world corners."""
+        fp = self.footprint()
+        z0, z1 = self.bottom_m, self.top_m
+        return np.vstack([np.c_[fp, np.full(4, z0)], np.c_[fp, np.full(4, z1)]])
+
+    def aabb(self) -> np.ndarray:
+        """(2, 3) world axis-aligned bounds (min, max)."""
+        c = self.corners()
+        return np.stack([c.min(axis=0), c.max(axis=0)])
+
+    def contains(self, p_m: np.ndarray, margin_m: float = 0.0) -> bool:
+        """Whether the point (3,) lies inside the box grown by `margin_m` on every side."""
+        q = self.R_world_box.T @ (np.asarray(p_m) - self.center_m)
+        return bool(np.all(np.abs(q) <= self.extents_m / 2 + margin_m))
+
+
+def canonical(center_m: np.ndarray, extents_m: np.ndarray, yaw_rad: float) -> YawBox:
+    """The same box with yaw folded into [-π/4, π/4) (x and y extents swapped as needed)."""
+    k = math.floor((yaw_rad + math.pi / 4) / _QUARTER)
+    yaw = yaw_rad - k * _QUARTER
+    ext = np.array(extents_m, dtype=float)
+    if k % 2:
+        ext[[0, 1]] = ext[[1, 0]]
+    return YawBox(np.asarray(center_m, dtype=float), ext, float(yaw))
+
+
+def _hull_xy(xy: np.ndarray) -> np.ndarray:
+    if len(xy) < 3:
+        return xy
+    try:
+        return xy[ConvexHull(xy).vertices]
+    except QhullError:  # all points on a line
+        return xy
+
+
+def min_area_yaw(xy: np.ndarray) -> float:
+    """Yaw (rad) of the minimum-area rectangle around 2-D points (N, 2) (rotating calipers
+    over the convex hull's edge directions); 0 for fewer than three distinct points."""
+    hull = _hull_xy(xy)
+    if len(hull) < 3:
+        if len(hull) == 2 and np.linalg.norm(hull[1] - hull[0]) > 0:
+            d = hull[1] - hull[0]
+            return math.atan2(d[1], d[0])
+        return 0.0
+    edges = np.roll(hull, -1, axis=0) - hull
+    angles = np.mod(np.arctan2(edges[:, 1], edges[:, 0]), _QUARTER)
+    c, s = np.cos(angles), np.sin(angles)
+    u = hull[None, :, 0] * c[:, None] + hull[None, :, 1] * s[:, None]
+    v = -hull[None, :, 0] * s[:, None] + hull[None, :, 1] * c[:, None]
+    area = (u.max(axis=1) - u.min(axis=1)) * (v.max(axis=1) - v.min(axis=1))
+    return float(angles[int(np.argmin(area))])
+
+
+def fit_yaw_box(points_m: np.ndarray, yaw_rad: float | None = None) -> YawBox:
+    """Tightest yaw box around points (N, 3), N ≥ 1: minimum-area footprint, z from min to
+    max. Pass `yaw_rad` to fix the orientation."""
+    pts = np.asarray(points_m, dtype=float)
+    yaw = min_area_yaw(pts[:, :2]) if yaw_rad is None else yaw_rad
+    c, s = math.cos(yaw), math.sin(yaw)
+    u = pts[:, 0] * c + pts[:, 1] * s
+    v = -pts[:, 0] * s + pts[:, 1] * c
+    lo = np.array([u.min(), v.min(), pts[:, 2].min()])
+    hi = np.array([u.max(), v.max(), pts[:, 2].max()])
+    mid = (lo + hi) / 2
+    center = np.array([mid[0] * c - mid[1] * s, mid[0] * s + mid[1] * c, mid[2]])
+    return canonical(center, hi - lo, yaw)
+
+
+def polygon_area(poly: np.ndarray) -> float:
+    """Area (m²) of a simple polygon (K, 2) (shoelace)."""
+    if len(poly) < 3:
+        return 0.0
+    x, y = poly[:, 0], poly[:, 1]
+    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2)
+
+
+def clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
+    """Intersection (K, 2) of two convex counter-clockwise polygons (Sutherland-Hodgman)."""
+    out = list(subject)
+    n = len(clip)
+    for i in range(n):
+        a, b = clip[i], clip[(i + 1) % n]
+        edge = b - a
+        inp, out = out, []
+        if not inp:
+            break
+        side = [edge[0] * (p[1] - a[1]) - edge[1] * (p[0] - a[0]) for p in inp]
+        for j, p in enumerate(inp):
+            q, sp, sq = inp[j - 1], side[j], side[j - 1]
+            if sp >= 0:
+                if sq < 0:
+                    out.append(q + (p - q) * (sq / (sq - sp)))
+                out.append(p)
+            elif sq >= 0:
+                out.append(q + (p - q) * (sq / (sq - sp)))
+    return np.array(out) if out else np.zeros((0, 2))
+
+
+def footprint_overlap_m2(a: YawBox, b: YawBox) -> float:
+    """Area (m²) where the two boxes' footprints overlap."""
+    return polygon_area(clip_convex(a.footprint(), b.footprint()))
+
+
+def box_iou(a: YawBox, b: YawBox) -> float:
+    """3-D intersection over union of two yaw boxes (0 … 1)."""
+    dz = min(a.top_m, b.top_m) - max(a.bottom_m, b.bottom_m)
+    if dz <= 0:
+        return 0.0
+    inter = footprint_overlap_m2(a, b) * dz
+    union = float(np.prod(a.extents_m) + np.prod(b.extents_m)) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def _point_segment_m(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(P, S) distances from points (P, 2) to segments a→b (S, 2)."""
+    ab = b - a
+    t = np.einsum("psk,sk->ps", p[:, None] - a[None], ab) / np.maximum((ab * ab).sum(1), 1e-18)
+    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    return np.asarray(np.linalg.norm(p[:, None] - closest, axis=2))
+
+
+def footprint_gap_m(a: YawBox, b: YawBox) -> float:
+    """Horizontal distance (m) between the two footprints; 0 where they overlap."""
+    pa, pb = a.footprint(), b.footprint()
+    if footprint_overlap_m2(a, b) > 0:
+        return 0.0
+    d1 = _point_segment_m(pa, pb, np.roll(pb, -1, axis=0)).min()
+    d2 = _point_segment_m(pb, pa, np.roll(pa, -1, axis=0)).min()
+    return float(min(d1, d2))
+
+
+def aabb_distance_m(p_m: np.ndarray, aabbs: np.ndarray) -> np.ndarray:
+    """(P, B) distances from points (P, 3) to axis-aligned boxes (B, 2, 3); 0 inside."""
+    d = np.maximum(aabbs[None, :, 0] - p_m[:, None], 0.0) + np.maximum(
+        p_m[:, None] - aabbs[None, :, 1], 0.0
+    )
+    return np.asarray(np.linalg.norm(d, axis=2))
+
+
+def union_aabb(aabbs: Sequence[np.ndarray]) -> np.ndarray:
+    """(2, 3) bounds of several (B, 2, 3) stacks of bounds."""
+    allb = np.concatenate([np.asarray(b).reshape(-1, 2, 3) for b in aabbs])
+    return np.stack([allb[:, 0].min(axis=0), allb[:, 1].max(axis=0)])

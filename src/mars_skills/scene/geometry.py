@@ -1,0 +1,161 @@
+"""Scene-file geometry: each object's geoms as oriented boxes, its rest pose and joint motion.
+
+This is the calibrated map a real lab keeps of its fixed furniture (desk, drawer, button): the
+scene file's shapes and joint axes. Perception uses it for fixtures and articulation states;
+the truth graph uses it with simulator poses. Every geom is modelled by its bounding box in its
+own frame (a sphere by its cube, a cylinder by its square prism); signed distances use the
+exact shape. Lengths in metres; transforms are (4, 4) homogeneous matrices.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from mars_skills.sim.scene_spec import GeomSpec, JointSpec, ObjectSpec, SceneSpec
+
+_UNIT_CORNERS = np.array(
+    [[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float
+)
+
+
+def pose(pos_m: tuple[float, ...] | np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
+    """(4, 4) transform from a position (3,) and rotation (3, 3) (default identity)."""
+    T = np.eye(4)
+    T[:3, 3] = pos_m
+    if R is not None:
+        T[:3, :3] = R
+    return T
+
+
+def euler_matrix(euler_deg: tuple[float, float, float]) -> np.ndarray:
+    """(3, 3) rotation of extrinsic x-y-z Euler angles in degrees (the scene-file convention)."""
+    return np.asarray(Rotation.from_euler("xyz", euler_deg, degrees=True).as_matrix())
+
+
+def quat_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation of a unit quaternion (w, x, y, z)."""
+    return np.asarray(Rotation.from_quat(quat_wxyz, scalar_first=True).as_matrix())
+
+
+@dataclass(frozen=True)
+class GeomShapes:
+    """All geoms of one object in the object frame, stacked.
+
+    T_object_geom (G, 4, 4); half_m (G, 3) half-extents of each geom's bounding box;
+    shape (G,) 0 box, 1 sphere, 2 cylinder (capsules count as cylinders); radius_m, half_h_m
+    (G,) for spheres/cylinders; collide (G,) bool.
+    """
+
+    T_object_geom: np.ndarray
+    half_m: np.ndarray
+    shape: np.ndarray
+    radius_m: np.ndarray
+    half_h_m: np.ndarray
+    collide: np.ndarray
+
+    def corners(self, T_world_object: np.ndarray, collide_only: bool = False) -> np.ndarray:
+        """(8 G, 3) world corners of the geoms' bounding boxes."""
+        keep = self.collide if collide_only and self.collide.any() else np.ones_like(self.collide)
+        T = T_world_object @ self.T_object_geom[keep]
+        local = _UNIT_CORNERS[None] * self.half_m[keep][:, None, :]
+        pts = np.einsum("gij,gkj->gki", T[:, :3, :3], local) + T[:, None, :3, 3]
+        return pts.reshape(-1, 3)
+
+    def aabbs(self, T_world_object: np.ndarray, collide_only: bool = True) -> np.ndarray:
+        """(G, 2, 3) world axis-aligned bounds (min, max) of each geom's bounding box."""
+        keep = self.collide if collide_only and self.collide.any() else np.ones_like(self.collide)
+        T = T_world_object @ self.T_object_geom[keep]
+        c = T[:, :3, 3]
+        h = np.einsum("gij,gj->gi", np.abs(T[:, :3, :3]), self.half_m[keep])
+        return np.stack([c - h, c + h], axis=1)
+
+    def distance(self, p_object_m: np.ndarray) -> np.ndarray:
+        """(N,) unsigned distance of points (N, 3), in the object frame, to the nearest geom
+        surface (exact for boxes, spheres and cylinders)."""
+        R = self.T_object_geom[:, :3, :3]
+        t = self.T_object_geom[:, :3, 3]
+        q = np.einsum("gji,ngj->ngi", R, p_object_m[:, None, :] - t[None])  # (N, G, 3)
+        a = np.abs(q)
+        box_out = a - self.half_m[None]
+        sd_box = np.minimum(box_out.max(axis=2), 0.0) + np.linalg.norm(
+            np.maximum(box_out, 0.0), axis=2
+        )
+        sd_sphere = np.linalg.norm(q, axis=2) - self.radius_m[None]
+        dr = np.hypot(q[..., 0], q[..., 1]) - self.radius_m[None]
+        dz = a[..., 2] - self.half_h_m[None]
+        sd_cyl = np.minimum(np.maximum(dr, dz), 0.0) + np.hypot(
+            np.maximum(dr, 0.0), np.maximum(dz, 0.0)
+        )
+        sd = np.where(self.shape == 0, sd_box, np.where(self.shape == 1, sd_sphere, sd_cyl))
+        return np.asarray(np.abs(sd).min(axis=1))
+
+
+def _half_extents(g: GeomSpec) -> tuple[tuple[float, float, float], int, float, float]:
+    s = g.size
+    if g.shape == "box":
+        return (s[0], s[1], s[2]), 0, 0.0, 0.0
+    if g.shape == "sphere":
+        return (s[0], s[0], s[0]), 1, s[0], 0.0
+    half_h = s[1] + (s[0] if g.shape == "capsule" else 0.0)
+    return (s[0], s[0], half_h), 2, s[0], half_h
+
+
+def geom_shapes(obj: ObjectSpec) -> GeomShapes:
+    """The object's geoms as `GeomShapes` in the object frame."""
+    T, half, shape, radius, half_h, collide = [], [], [], [], [], []
+    for g in obj.geoms:
+        h, kind, r, hh = _half_extents(g)
+        T.append(pose(g.pos, euler_matrix(g.euler_deg)))
+        half.append(h)
+        shape.append(kind)
+        radius.append(r)
+        half_h.append(hh)
+        collide.append(g.collide)
+    return GeomShapes(
+        T_object_geom=np.array(T),
+        half_m=np.array(half, dtype=float),
+        shape=np.array(shape),
+        radius_m=np.array(radius, dtype=float),
+        half_h_m=np.array(half_h, dtype=float),
+        collide=np.array(collide, dtype=bool),
+    )
+
+
+def model_box(shapes: GeomShapes) -> tuple[np.ndarray, np.ndarray]:
+    """(centre (3,), extents (3,)) of the object's bounds in its own frame (m)."""
+    pts = shapes.corners(np.eye(4), collide_only=True)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return (lo + hi) / 2, hi - lo
+
+
+def joint_motion(joint: JointSpec, value: float) -> np.ndarray:
+    """(4, 4) `T_rest_moved` in the object frame: slide `value` m along the axis, or turn
+    `value` rad about it (MuJoCo's joint convention: axis in the body frame, at its origin)."""
+    axis = np.asarray(joint.axis, dtype=float)
+    axis = axis / np.linalg.norm(axis)
+    if joint.type == "slide":
+        return pose(axis * value)
+    return pose(np.zeros(3), np.asarray(Rotation.from_rotvec(axis * value).as_matrix()))
+
+
+def joint_range(joint: JointSpec) -> tuple[float, float]:
+    """Joint range in metres (slide) or radians (hinge)."""
+    lo, hi = joint.range
+    if joint.type == "hinge":
+        return math.radians(lo), math.radians(hi)
+    return float(lo), float(hi)
+
+
+def rest_pose(scene: SceneSpec, name: str) -> np.ndarray:
+    """(4, 4) `T_world_object` of an object with every joint on its chain at 0 (free objects:
+    their nominal pose from the file, before randomization)."""
+    obj = scene.object(name)
+    T = pose(obj.pos, euler_matrix(obj.euler_deg))
+    while obj.parent is not None:
+        obj = scene.object(obj.parent)
+        T = pose(obj.pos, euler_matrix(obj.euler_deg)) @ T
+    return T

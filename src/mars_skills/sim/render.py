@@ -1,0 +1,137 @@
+"""Headless RGB-D rendering of a World's cameras: RGB, metric depth, object-id segmentation.
+
+Rendering uses MuJoCo's offscreen OpenGL context. With no display the package selects EGL
+(`MUJOCO_GL=egl`, software Mesa on a laptop without GPU) unless the user set MUJOCO_GL already
+(`mars_skills/__init__.py` sets it before MuJoCo is first imported).
+Frames are deterministic: the same state gives the same pixels.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Iterable
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from mars_skills.errors import MarsError, UnknownNameError
+from mars_skills.observation import BACKGROUND, CameraFrame, Observation
+from mars_skills.sim.world import World
+
+WRIST = "wrist"
+WRIST_SIZE = (160, 120)  # (width, height) of the wrist camera by default
+_WRIST_MJ = "robot/wrist_camera"
+_OPENCV_FROM_MJ = np.diag([1.0, -1.0, -1.0])  # MuJoCo camera axes (y up, looks -z) -> OpenCV
+Mode = Literal["rgb", "depth", "segmentation"]
+MODES: tuple[Mode, ...] = ("rgb", "depth", "segmentation")
+
+
+def intrinsics(fovy_deg: float, width: int, height: int) -> np.ndarray:
+    """Pinhole K (3, 3) of a MuJoCo camera with vertical field of view `fovy_deg`."""
+    f = 0.5 * height / math.tan(math.radians(fovy_deg) / 2.0)
+    return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
+
+
+class Cameras:
+    """Renders the scene's static cameras and the wrist camera of one World.
+
+    `wrist_size` is (width, height) of the wrist camera. Creating it opens a GL context;
+    `close()` releases it (also on garbage collection).
+    """
+
+    def __init__(self, world: World, wrist_size: tuple[int, int] = WRIST_SIZE) -> None:
+        self.world = world
+        m = world.model
+        self._specs: dict[str, tuple[int, int, int]] = {}  # name -> (mj camera id, width, height)
+        for cam in world.scene.cameras:
+            cid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, cam.name)
+            self._specs[cam.name] = (cid, cam.width, cam.height)
+        wid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, _WRIST_MJ)
+        if wid >= 0:
+            self._specs[WRIST] = (wid, *wrist_size)
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        labels = {i: n for i, n in enumerate(world.object_names)}
+        labels[world.robot_index] = "robot"
+        self.labels = labels
+        # geom id -> segmentation id; the floor (-2) and unnamed geoms are background
+        self._seg_lut = np.where(world.geom_object >= 0, world.geom_object, BACKGROUND).astype(
+            np.int32
+        )
+
+    @property
+    def names(self) -> list[str]:
+        return list(self._specs)
+
+    def _renderer(self, width: int, height: int) -> mujoco.Renderer:
+        key = (width, height)
+        if key not in self._renderers:
+            try:
+                self._renderers[key] = mujoco.Renderer(self.world.model, height=height, width=width)
+            except Exception as e:  # no GL at all: say how to get it
+                raise MarsError(
+                    f"cannot open an OpenGL context for rendering ({e}); install EGL (Debian: "
+                    "apt-get install libegl1 libgl1-mesa-dri) or set MUJOCO_GL=osmesa"
+                ) from None
+        return self._renderers[key]
+
+    def render(self, camera: str, modes: Iterable[Mode] = MODES) -> CameraFrame:
+        """Render one camera. Modes not asked for come back as empty arrays (or None)."""
+        if camera not in self._specs:
+            raise UnknownNameError("camera", camera, self._specs)
+        modes = set(modes)
+        bad = modes - set(MODES)
+        if bad:
+            raise UnknownNameError("camera mode", sorted(bad)[0], MODES)
+        cid, width, height = self._specs[camera]
+        m, d = self.world.model, self.world.data
+        r = self._renderer(width, height)
+        r.update_scene(d, camera=cid)
+        rgb = r.render().copy() if "rgb" in modes else np.zeros((0, 0, 3), np.uint8)
+        depth = np.zeros((0, 0), np.float32)
+        seg: np.ndarray | None = None
+        if "depth" in modes or "segmentation" in modes:
+            r.enable_segmentation_rendering()
+            raw = r.render()
+            r.disable_segmentation_rendering()
+            is_geom = raw[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)
+            ids = np.where(is_geom, self._seg_lut[np.clip(raw[..., 0], 0, None)], BACKGROUND)
+            seg = ids.astype(np.int32)
+            if "depth" in modes:
+                r.enable_depth_rendering()
+                depth = r.render().astype(np.float32)
+                r.disable_depth_rendering()
+                depth[~is_geom] = np.nan  # nothing there: a depth camera reports no return
+            if "segmentation" not in modes:
+                seg = None
+        R = d.cam_xmat[cid].reshape(3, 3) @ _OPENCV_FROM_MJ
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, d.cam_xpos[cid]
+        K = intrinsics(float(m.cam_fovy[cid]), width, height)
+        return CameraFrame(
+            name=camera, rgb=rgb, depth_m=depth, segmentation=seg, K=K, T_world_camera=T
+        )
+
+    def observe(
+        self, cameras: Iterable[str] | None = None, modes: Iterable[Mode] = MODES
+    ) -> Observation:
+        """Render the given cameras (default: all) and read proprioception."""
+        names = list(self._specs) if cameras is None else list(cameras)
+        modes = tuple(modes)
+        frames = {n: self.render(n, modes) for n in names}
+        return Observation(
+            time_s=self.world.time_s,
+            frames=frames,
+            proprio=self.world.proprioception(),
+            labels=dict(self.labels),
+        )
+
+    def close(self) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):  # interpreter shutdown may have freed GL already
+            self.close()

@@ -1,0 +1,497 @@
+"""The simulated world: one scene, one arm, MuJoCo physics, with named accessors.
+
+`World` owns `model` and `data`. It resets per seed (randomizing what the scene file says), steps
+physics, runs the scene's indicator logic (a button toggling an LED, a switch lighting a bulb),
+and exposes the robot's command channel: joint torques, a joint-hold mode (what a real arm's
+controller does when idle), the vacuum, or the parallel gripper's opening.
+
+Ground truth (`snapshot`, `contacts`, object poses) is for task oracles and tests. Agents and
+controllers get `Observation`s (`mars_skills.sim.render.Cameras`) and proprioception.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mars_skills.errors import MarsError, UnknownNameError
+from mars_skills.observation import GripperState, Proprioception
+from mars_skills.robots import RobotSpec, get_robot
+from mars_skills.sim.builder import build_spec, quat_from_euler_deg
+from mars_skills.sim.scene_loader import load_scene
+from mars_skills.sim.scene_spec import SceneSpec
+from mars_skills.sim.snapshot import ROBOT, ObjectState, WorldSnapshot
+from mars_skills.types import VacuumMode
+
+FLOOR = "floor"
+_N_ARM = 6
+_HOLD_KP_PER_NM = 12.0  # joint-hold stiffness: Kp_i = 12 rad⁻¹ × torque limit_i
+_HOLD_ZETA = 1.0
+_WELD_REACH_M = 0.01  # weld mode attaches an object whose surface is this close to the pad
+
+
+class World:
+    """A scene with an arm. `World("calvin", robot="ur10e")`; call `reset(seed)` before use."""
+
+    def __init__(
+        self,
+        scene: str | Path | SceneSpec,
+        robot: str | RobotSpec | None = None,
+        *,
+        vacuum_mode: VacuumMode = "adhesion",
+    ) -> None:
+        self.scene = scene if isinstance(scene, SceneSpec) else load_scene(scene)
+        if robot is None:
+            robot = self.scene.robot.default
+        self.robot = robot if isinstance(robot, RobotSpec) else get_robot(robot)
+        self.vacuum_mode: VacuumMode = vacuum_mode
+        try:
+            self.model = build_spec(self.scene, self.robot, vacuum_mode).compile()
+        except ValueError as e:  # MuJoCo compile errors are about the scene's content
+            raise MarsError(f"scene {self.scene.name!r} does not compile: {e}") from None
+        self.data = mujoco.MjData(self.model)
+        self._index()
+        self._q_hold = np.array(self.robot.q_home_rad, dtype=float)
+        self._tau_cmd = np.zeros(_N_ARM)
+        self._torque_mode = False
+        self._indicator_on: dict[str, bool] = {}
+        self._driver_pressed: dict[str, bool] = {}
+
+    # ------------------------------------------------------------------ indices
+    def _index(self) -> None:
+        m = self.model
+        self.object_names: tuple[str, ...] = tuple(o.name for o in self.scene.objects)
+        self._body = {
+            n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in self.object_names
+        }
+        self._free_qadr = {
+            o.name: m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{o.name}/free")]
+            for o in self.scene.objects
+            if o.free
+        }
+        self._free_vadr = {
+            o.name: m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{o.name}/free")]
+            for o in self.scene.objects
+            if o.free
+        }
+        self._joint = {
+            o.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{o.name}/joint")
+            for o in self.scene.objects
+            if o.joint
+        }
+        # geom -> object index (robot = len(objects), floor = -2, other = -1)
+        self.robot_index = len(self.object_names)
+        geom_obj = np.full(m.ngeom, -1, dtype=np.int32)
+        body_obj = np.full(m.nbody, -1, dtype=np.int32)
+        for i, name in enumerate(self.object_names):
+            body_obj[self._body[name]] = i
+        for b in range(m.nbody):
+            if mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b).startswith("robot/"):
+                body_obj[b] = self.robot_index
+        geom_obj[:] = body_obj[m.geom_bodyid]
+        floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)
+        geom_obj[floor] = -2
+        self.geom_object = geom_obj
+        self._contact_names = (*self.object_names, ROBOT)
+        self._driver_qadr = [m.jnt_qposadr[self._joint[i.driver]] for i in self.scene.indicators]
+        self._roots = {n: self.scene.root_of(n) for n in self.object_names}
+        self._obj_geoms = {
+            n: np.flatnonzero((geom_obj == i) & (m.geom_contype > 0))
+            for i, n in enumerate(self.object_names)
+        }
+        self._vis_geoms = {
+            n: np.flatnonzero(geom_obj == i) for i, n in enumerate(self.object_names)
+        }
+        arm_j = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"robot/joint{i + 1}")
+            for i in range(_N_ARM)
+        ]
+        self._arm_qadr = m.jnt_qposadr[arm_j]
+        self._arm_vadr = m.jnt_dofadr[arm_j]
+        # d.M is the mass matrix in CSR (lower triangle); each row's last entry is its diagonal
+        self._arm_mdiag = (m.M_rowadr + m.M_rownnz - 1)[self._arm_vadr]
+        self._arm_act = np.array(
+            [
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"robot/joint{i + 1}_motor")
+                for i in range(_N_ARM)
+            ]
+        )
+        self.torque_max_nm = np.array(self.robot.torque_max_nm, dtype=float)
+        self._tcp_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/tcp")
+        self._kp = _HOLD_KP_PER_NM * self.torque_max_nm
+        if self.robot.gripper == "vacuum":
+            self._vac_act = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "robot/vacuum")
+            self._pad_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "robot/suction_pad")
+            self._welds = (
+                {
+                    n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"robot/vacuum_weld/{n}")
+                    for n in self._free_qadr
+                }
+                if self.vacuum_mode == "weld"
+                else {}
+            )
+        else:
+            self._grip_act = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "robot/gripper")
+            self._finger_qadr = [
+                m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"robot/finger_{s}")]
+                for s in ("left", "right")
+            ]
+
+    # ------------------------------------------------------------------ lifecycle
+    def reset(self, seed: int) -> None:
+        """Put the scene in its initial state for `seed`: same seed, same state, bit for bit."""
+        rng = np.random.default_rng(seed)
+        mujoco.mj_resetData(self.model, self.data)
+        for o in self.scene.objects:
+            if o.free:
+                pos = np.array(o.pos, dtype=float)
+                yaw = 0.0
+                if o.randomize is not None:
+                    pos[0] += rng.uniform(*o.randomize.dx)
+                    pos[1] += rng.uniform(*o.randomize.dy)
+                    yaw = rng.uniform(*o.randomize.dyaw_deg)
+                euler = (o.euler_deg[0], o.euler_deg[1], o.euler_deg[2] + yaw)
+                self._write_free(o.name, pos, quat_from_euler_deg(euler))
+            elif o.joint is not None:
+                value = o.joint.init
+                if o.joint.init_choices:
+                    value = float(o.joint.init_choices[rng.integers(len(o.joint.init_choices))])
+                self._write_joint(o.name, value)
+        for ind in self.scene.indicators:
+            on = bool(ind.init_choices[rng.integers(len(ind.init_choices))])
+            self._indicator_on[ind.name] = on
+            if ind.mode == "level":  # a switch's light follows the lever: put the lever there
+                self._write_joint(ind.driver, self._level_driver_value(ind.driver, on))
+        self.data.qpos[self._arm_qadr] = self.robot.q_home_rad
+        self._q_hold = np.array(self.robot.q_home_rad, dtype=float)
+        self._torque_mode = False
+        self._tau_cmd[:] = 0.0
+        if self.robot.gripper == "parallel":
+            self.set_gripper_opening(0.085)
+            self.data.qpos[self._finger_qadr] = 0.0425
+        else:
+            self.set_vacuum(False)
+        self._sync_indicators(initial=True)
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self, n: int = 1) -> None:
+        """Advance physics `n` timesteps, applying the arm command and the indicator logic."""
+        for _ in range(n):
+            self._apply_arm_command()
+            mujoco.mj_step(self.model, self.data)
+            if self._indicator_on:
+                self._sync_indicators()
+
+    def forward(self) -> None:
+        """Recompute kinematics and contacts for the current state, without advancing time."""
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def timestep_s(self) -> float:
+        return float(self.model.opt.timestep)
+
+    # ------------------------------------------------------------------ arm channel
+    def hold_joints(self, q_rad: np.ndarray | None = None) -> None:
+        """Joint-hold mode: PD + gravity compensation to `q_rad` (default: where the arm is)."""
+        self._q_hold = np.array(
+            self.data.qpos[self._arm_qadr] if q_rad is None else q_rad, dtype=float
+        )
+        self._torque_mode = False
+
+    def set_joint_torques(self, tau_nm: np.ndarray) -> None:
+        """Torque mode: command arm joint torques (N·m), clipped to the embodiment's limits."""
+        self._tau_cmd = np.clip(
+            np.asarray(tau_nm, dtype=float), -self.torque_max_nm, self.torque_max_nm
+        )
+        self._torque_mode = True
+
+    def set_robot_joints(self, q_rad: np.ndarray) -> None:
+        """Teleport the arm to `q_rad` at rest and hold it there (tests, resets)."""
+        self.data.qpos[self._arm_qadr] = q_rad
+        self.data.qvel[self._arm_vadr] = 0.0
+        self.hold_joints(np.asarray(q_rad, dtype=float))
+        mujoco.mj_forward(self.model, self.data)
+
+    def _apply_arm_command(self) -> None:
+        if self._torque_mode:
+            tau = self._tau_cmd
+        else:
+            d = self.data
+            q, qd = d.qpos[self._arm_qadr], d.qvel[self._arm_vadr]
+            m_diag = d.M[self._arm_mdiag]  # joint-space inertia seen by each joint
+            kd = 2.0 * _HOLD_ZETA * np.sqrt(self._kp * m_diag)
+            tau = self._kp * (self._q_hold - q) - kd * qd + d.qfrc_bias[self._arm_vadr]
+            tau = np.clip(tau, -self.torque_max_nm, self.torque_max_nm)
+        self.data.ctrl[self._arm_act] = tau
+
+    def joint_positions(self) -> np.ndarray:
+        return self.data.qpos[self._arm_qadr].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        return self.data.qvel[self._arm_vadr].copy()
+
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(p_world_tcp (3,) m, R_world_tcp (3, 3)) of the `robot/tcp` site."""
+        return (
+            self.data.site_xpos[self._tcp_site].copy(),
+            self.data.site_xmat[self._tcp_site].reshape(3, 3).copy(),
+        )
+
+    def T_world_tcp(self) -> np.ndarray:
+        p, R = self.tcp_pose()
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, p
+        return T
+
+    # ------------------------------------------------------------------ gripper
+    def set_vacuum(self, on: bool) -> None:
+        """Switch suction (a digital output on a real arm). Weld mode attaches the nearest
+        object within 1 cm of the pad when switched on, and releases everything when off."""
+        if self.robot.gripper != "vacuum":
+            raise MarsError(
+                f"robot {self.robot.name!r} has a parallel gripper; use set_gripper_opening"
+            )
+        self.data.ctrl[self._vac_act] = 1.0 if on else 0.0
+        if self.vacuum_mode != "weld":
+            return
+        for eq in self._welds.values():
+            self.data.eq_active[eq] = 0
+        if on:
+            mujoco.mj_forward(self.model, self.data)
+            name = self._object_at_pad()
+            if name is not None:
+                self._activate_weld(name)
+
+    def _object_at_pad(self) -> str | None:
+        best, best_d = None, _WELD_REACH_M
+        for name in self._welds:
+            for g in self._obj_geoms[name]:
+                dist = mujoco.mj_geomDistance(
+                    self.model, self.data, self._pad_geom, int(g), _WELD_REACH_M, None
+                )
+                if dist < best_d:
+                    best, best_d = name, dist
+        return best
+
+    def _activate_weld(self, name: str) -> None:
+        m, d = self.model, self.data
+        eq = self._welds[name]
+        b1, b2 = m.eq_obj1id[eq], m.eq_obj2id[eq]
+        # relpose = pose of body2 in body1's frame, so activation does not snap the object
+        R1 = d.xmat[b1].reshape(3, 3)
+        rel_pos = R1.T @ (d.xpos[b2] - d.xpos[b1])
+        q1_inv = np.zeros(4)
+        mujoco.mju_negQuat(q1_inv, d.xquat[b1])
+        rel_quat = np.zeros(4)
+        mujoco.mju_mulQuat(rel_quat, q1_inv, d.xquat[b2])
+        m.eq_data[eq, 0:3] = 0.0
+        m.eq_data[eq, 3:6] = rel_pos
+        m.eq_data[eq, 6:10] = rel_quat
+        m.eq_data[eq, 10] = 1.0
+        d.eq_active[eq] = 1
+
+    def set_gripper_opening(self, opening_m: float) -> None:
+        """Command the parallel gripper's finger distance (0 closed … 0.085 m open)."""
+        if self.robot.gripper != "parallel":
+            raise MarsError(f"robot {self.robot.name!r} has a vacuum gripper; use set_vacuum")
+        self.data.ctrl[self._grip_act] = float(np.clip(opening_m, 0.0, 0.085))
+
+    def gripper_state(self) -> GripperState:
+        """What the gripper's own sensors report (no ground truth about objects)."""
+        d = self.data
+        if self.robot.gripper == "vacuum":
+            on = bool(d.ctrl[self._vac_act] > 0.5)
+            holding = on and self._pad_sealed()
+            return GripperState(kind="vacuum", vacuum_on=on, holding=holding)
+        opening = float(d.qpos[self._finger_qadr].sum())
+        cmd = float(d.ctrl[self._grip_act])
+        return GripperState(
+            kind="parallel", opening_m=opening, holding=bool(cmd < 0.005 and opening > 0.005)
+        )
+
+    def _pad_sealed(self) -> bool:
+        """The pressure switch: the pad touches something (or a weld is active)."""
+        d = self.data
+        if self.vacuum_mode == "weld":
+            return any(d.eq_active[eq] for eq in self._welds.values())
+        for c in d.contact[: d.ncon]:
+            if self._pad_geom in (c.geom1, c.geom2) and c.dist < 0.003:
+                return True
+        return False
+
+    def set_gripper_closed(self, closed: bool) -> None:
+        """The binary gripper command skills use: vacuum on/off, or fingers closed/open."""
+        if self.robot.gripper == "vacuum":
+            if closed != (self.data.ctrl[self._vac_act] > 0.5):
+                self.set_vacuum(closed)
+        else:
+            self.set_gripper_opening(0.0 if closed else 0.085)
+
+    def external_force_n(self) -> float:
+        """Magnitude of the net contact force the environment exerts on the arm and gripper (N),
+        what a wrist force/torque sensor or a joint-torque estimate reports."""
+        m, d = self.model, self.data
+        total = np.zeros(3)
+        f6 = np.zeros(6)
+        robot = self.robot_index
+        for i in range(d.ncon):
+            c = d.contact[i]
+            a, b = self.geom_object[c.geom1], self.geom_object[c.geom2]
+            if (a == robot) == (b == robot):
+                continue
+            mujoco.mj_contactForce(m, d, i, f6)
+            f_world = c.frame.reshape(3, 3).T @ f6[:3]  # contact frame -> world
+            total += f_world if b == robot else -f_world
+        return float(np.linalg.norm(total))
+
+    @property
+    def T_world_base(self) -> np.ndarray:
+        """(4, 4) pose of the arm's base in the world."""
+        b = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "robot/base")
+        T = np.eye(4)
+        T[:3, :3] = self.data.xmat[b].reshape(3, 3)
+        T[:3, 3] = self.data.xpos[b]
+        return T
+
+    def proprioception(self) -> Proprioception:
+        return Proprioception(
+            q_rad=self.joint_positions(),
+            qd_rad_s=self.joint_velocities(),
+            T_world_tcp=self.T_world_tcp(),
+            tau_nm=self.data.ctrl[self._arm_act].copy(),
+            gripper=self.gripper_state(),
+        )
+
+    # ------------------------------------------------------------------ objects
+    def _check(self, kind: str, name: str, table: dict[str, int]) -> None:
+        if name not in table:
+            raise UnknownNameError(kind, name, table)
+
+    def _write_free(self, name: str, pos: np.ndarray, quat: np.ndarray) -> None:
+        a, v = self._free_qadr[name], self._free_vadr[name]
+        self.data.qpos[a : a + 3] = pos
+        self.data.qpos[a + 3 : a + 7] = quat / np.linalg.norm(quat)
+        self.data.qvel[v : v + 6] = 0.0
+
+    def _write_joint(self, name: str, value: float) -> None:
+        j = self._joint[name]
+        self.data.qpos[self.model.jnt_qposadr[j]] = value
+        self.data.qvel[self.model.jnt_dofadr[j]] = 0.0
+
+    def set_object_pose(self, name: str, pos_m: np.ndarray, quat_wxyz: np.ndarray) -> None:
+        """Teleport a free object (velocity zeroed) and recompute kinematics."""
+        self._check("free object", name, self._free_qadr)
+        self._write_free(name, np.asarray(pos_m, float), np.asarray(quat_wxyz, float))
+        mujoco.mj_forward(self.model, self.data)
+
+    def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(pos_m (3,), quat_wxyz (4,)) of an object's body frame in the world."""
+        self._check("object", name, self._body)
+        b = self._body[name]
+        return self.data.xpos[b].copy(), self.data.xquat[b].copy()
+
+    def set_articulation(self, name: str, value: float) -> None:
+        """Set a jointed object's displacement (m or rad), at rest."""
+        self._check("jointed object", name, self._joint)
+        self._write_joint(name, value)
+        mujoco.mj_forward(self.model, self.data)
+
+    def articulation(self, name: str) -> float:
+        self._check("jointed object", name, self._joint)
+        return float(self.data.qpos[self.model.jnt_qposadr[self._joint[name]]])
+
+    def articulation_names(self) -> list[str]:
+        return list(self._joint)
+
+    # ------------------------------------------------------------------ indicators
+    def set_indicator(self, name: str, on: bool) -> None:
+        if name not in self._indicator_on:
+            raise UnknownNameError("indicator", name, self._indicator_on)
+        self._indicator_on[name] = bool(on)
+        ind = next(i for i in self.scene.indicators if i.name == name)
+        if ind.mode == "level":
+            self._write_joint(ind.driver, self._level_driver_value(ind.driver, on))
+            mujoco.mj_forward(self.model, self.data)
+        self._sync_indicators(initial=True)
+
+    def _level_driver_value(self, driver: str, on: bool) -> float:
+        lo, hi = self.model.jnt_range[self._joint[driver]]
+        return float(hi if on else lo)
+
+    def indicator(self, name: str) -> bool:
+        if name not in self._indicator_on:
+            raise UnknownNameError("indicator", name, self._indicator_on)
+        return self._indicator_on[name]
+
+    def _sync_indicators(self, initial: bool = False) -> None:
+        qpos = self.data.qpos
+        for ind, adr in zip(self.scene.indicators, self._driver_qadr, strict=True):
+            pressed = bool(qpos[adr] > ind.threshold)
+            was = self._driver_pressed.get(ind.name, pressed)
+            if ind.mode == "level":
+                self._indicator_on[ind.name] = pressed
+            elif pressed and not was and not initial:
+                self._indicator_on[ind.name] = not self._indicator_on[ind.name]
+            self._driver_pressed[ind.name] = pressed
+            rgba = ind.on_rgba if self._indicator_on[ind.name] else ind.off_rgba
+            self.model.geom_rgba[self._vis_geoms[ind.object]] = rgba
+
+    # ------------------------------------------------------------------ ground truth
+    def contacts(self) -> frozenset[frozenset[str]]:
+        """Unordered pairs of object names in contact now ("robot", "floor" included)."""
+        d = self.data
+        pairs: set[frozenset[str]] = set()
+        names = (*self._contact_names, FLOOR)
+        for c in d.contact[: d.ncon]:
+            if c.dist > 0.002:
+                continue
+            a, b = self.geom_object[c.geom1], self.geom_object[c.geom2]
+            if a == -1 or b == -1 or a == b:
+                continue
+            pairs.add(frozenset((names[a], names[b])))
+        if self.vacuum_mode == "weld":  # a welded object hangs on the cup even with a gap
+            for name, eq in self._welds.items():
+                if d.eq_active[eq]:
+                    pairs.add(frozenset((name, ROBOT)))
+        return frozenset(pairs)
+
+    def _aabb(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        m, d = self.model, self.data
+        geoms = self._obj_geoms[name]
+        if len(geoms) == 0:
+            geoms = self._vis_geoms[name]
+        R = d.geom_xmat[geoms].reshape(-1, 3, 3)
+        c = d.geom_xpos[geoms] + np.einsum("nij,nj->ni", R, m.geom_aabb[geoms, :3])
+        h = np.einsum("nij,nj->ni", np.abs(R), m.geom_aabb[geoms, 3:])
+        return (c - h).min(axis=0), (c + h).max(axis=0)
+
+    def snapshot(self) -> WorldSnapshot:
+        """Ground truth for oracles: poses, velocities, bounds, joints, lights, contacts."""
+        m, d = self.model, self.data
+        objects = {}
+        vel = np.zeros(6)
+        for name, b in self._body.items():
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, vel, 0)
+            lo, hi = self._aabb(name)
+            objects[name] = ObjectState(
+                pos_m=d.xpos[b].copy(),
+                quat_wxyz=d.xquat[b].copy(),
+                linvel_m_s=vel[3:].copy(),
+                angvel_rad_s=vel[:3].copy(),
+                aabb_min_m=lo,
+                aabb_max_m=hi,
+            )
+        return WorldSnapshot(
+            time_s=self.time_s,
+            objects=objects,
+            joints={n: self.articulation(n) for n in self._joint},
+            indicators=dict(self._indicator_on),
+            contacts=self.contacts(),
+            roots=dict(self._roots),
+        )
