@@ -196,11 +196,17 @@ def test_calvin_moving_parts_clear_the_desk_over_their_whole_travel(make_world):
 
 @pytest.mark.parametrize("scene", ["calvin", "tabletop"])
 def test_randomized_objects_never_touch_each_other_or_the_robot(make_world, scene):
-    """Fresh resets have no contacts at all: objects hover 0.5 mm above their support."""
+    """After a reset (objects settled onto their supports) no two free objects touch, nothing
+    touches the robot, and every free object rests on exactly its support."""
     w: World = make_world(scene, "ur10")
+    free = {o.name for o in w.scene.objects if o.free}
     for seed in range(40):
         w.reset(seed)
-        assert w.contacts() == frozenset(), f"seed {seed}"
+        for pair in w.contacts():
+            assert "robot" not in pair, f"seed {seed}: {set(pair)}"
+            assert len(pair & free) < 2, f"seed {seed}: {set(pair)}"
+        for name in free:
+            assert len(w.snapshot().touching(name)) == 1, f"seed {seed}: {name}"
 
 
 def test_calvin_blocks_stand_on_their_slots(make_world):

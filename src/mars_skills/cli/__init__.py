@@ -9,7 +9,9 @@ from __future__ import annotations
 import typer
 
 from mars_skills.cli.common import bench_app
+from mars_skills.cli.graph import graph
 from mars_skills.cli.sim import sim_app, tasks
+from mars_skills.cli.skill import skill_app
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -17,7 +19,9 @@ app = typer.Typer(
     help="MARS: model-based acquisition and retrieval of manipulation skills.",
 )
 app.add_typer(sim_app, name="sim")
+app.add_typer(skill_app, name="skill")
 app.add_typer(bench_app, name="bench")
 app.command("tasks")(tasks)
+app.command("graph")(graph)
 
 __all__ = ["app"]

@@ -87,7 +87,8 @@ UR10 = RobotSpec(
     # TCP at (0.50, 0.00, 0.35) m in the base frame, tool z down (solved numerically)
     q_home_rad=_ur_home(-0.334061, -1.911668, 2.108441),
     gripper="vacuum",
-    tcp_offset_m=0.15,  # ASSUMPTION: the paper's vacuum tool is unknown
+    tcp_offset_m=0.22,  # ASSUMPTION: the paper's vacuum tool is unknown; a 22 cm suction
+    # extension keeps the wrist clear of the table in side grasps on low objects
     reach_m=1.3,
     payload_kg=10.0,
     rgba_link=_UR_RGBA_LINK,

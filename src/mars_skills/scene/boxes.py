@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
@@ -40,9 +41,15 @@ class YawBox:
 
     def footprint(self) -> np.ndarray:
         """(4, 2) corners of the box seen from above, counter-clockwise."""
+        return self._footprint
+
+    @cached_property
+    def _footprint(self) -> np.ndarray:
         hx, hy = self.extents_m[0] / 2, self.extents_m[1] / 2
-        local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
-        return local @ self.R_world_box[:2, :2].T + self.center_m[:2]
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        lx = np.array([-hx, hx, hx, -hx])
+        ly = np.array([-hy, -hy, hy, hy])
+        return np.c_[c * lx - s * ly + self.center_m[0], s * lx + c * ly + self.center_m[1]]
 
     def corners(self) -> np.ndarray:
         """(8, 3) world corners."""
@@ -52,8 +59,18 @@ class YawBox:
 
     def aabb(self) -> np.ndarray:
         """(2, 3) world axis-aligned bounds (min, max)."""
-        c = self.corners()
-        return np.stack([c.min(axis=0), c.max(axis=0)])
+        return self._aabb
+
+    @cached_property
+    def _aabb(self) -> np.ndarray:
+        fp = self.footprint()
+        lo = [fp[:, 0].min(), fp[:, 1].min(), self.bottom_m]
+        hi = [fp[:, 0].max(), fp[:, 1].max(), self.top_m]
+        return np.array([lo, hi])
+
+    @cached_property
+    def footprint_area_m2(self) -> float:
+        return float(self.extents_m[0] * self.extents_m[1])
 
     def contains(self, p_m: np.ndarray, margin_m: float = 0.0) -> bool:
         """Whether the point (3,) lies inside the box grown by `margin_m` on every side."""
@@ -98,16 +115,19 @@ def min_area_yaw(xy: np.ndarray) -> float:
     return float(angles[int(np.argmin(area))])
 
 
-def fit_yaw_box(points_m: np.ndarray, yaw_rad: float | None = None) -> YawBox:
+def fit_yaw_box(points_m: np.ndarray, yaw_rad: float | None = None, trim: int = 0) -> YawBox:
     """Tightest yaw box around points (N, 3), N ≥ 1: minimum-area footprint, z from min to
-    max. Pass `yaw_rad` to fix the orientation."""
+    max. Pass `yaw_rad` to fix the orientation; `trim` > 0 ignores that many extreme points
+    on each side along each axis (depth noise), when there are over 20 times as many."""
     pts = np.asarray(points_m, dtype=float)
     yaw = min_area_yaw(pts[:, :2]) if yaw_rad is None else yaw_rad
     c, s = math.cos(yaw), math.sin(yaw)
-    u = pts[:, 0] * c + pts[:, 1] * s
-    v = -pts[:, 0] * s + pts[:, 1] * c
-    lo = np.array([u.min(), v.min(), pts[:, 2].min()])
-    hi = np.array([u.max(), v.max(), pts[:, 2].max()])
+    uvz = np.c_[pts[:, 0] * c + pts[:, 1] * s, -pts[:, 0] * s + pts[:, 1] * c, pts[:, 2]]
+    if trim > 0 and len(uvz) > 20 * trim:
+        part = np.partition(uvz, (trim, len(uvz) - 1 - trim), axis=0)
+        lo, hi = part[trim], part[len(uvz) - 1 - trim]
+    else:
+        lo, hi = uvz.min(axis=0), uvz.max(axis=0)
     mid = (lo + hi) / 2
     center = np.array([mid[0] * c - mid[1] * s, mid[0] * s + mid[1] * c, mid[2]])
     return canonical(center, hi - lo, yaw)
@@ -188,3 +208,41 @@ def union_aabb(aabbs: Sequence[np.ndarray]) -> np.ndarray:
     """(2, 3) bounds of several (B, 2, 3) stacks of bounds."""
     allb = np.concatenate([np.asarray(b).reshape(-1, 2, 3) for b in aabbs])
     return np.stack([allb[:, 0].min(axis=0), allb[:, 1].max(axis=0)])
+
+
+def fit_model_box(
+    points_m: np.ndarray, extents_m: np.ndarray, view_xy: np.ndarray, tol_m: float = 0.01
+) -> YawBox | None:
+    """Pose a box of known side lengths (3,) on partial points (N, 3); None if no upright or
+    tipped orientation of it covers the points within 2 cm.
+
+    Yaw comes from the points' minimum-area footprint; the model axis pairing (which side is
+    up, which lies along the footprint's x) is the one the points' extents violate least. A
+    side seen shorter than the model is completed away from the cameras (`view_xy` (2,):
+    mean horizontal viewing direction, camera → object); heights hang from the observed top.
+    """
+    obs = fit_yaw_box(points_m)
+    ext = np.asarray(extents_m, dtype=float)
+    best: tuple[float, np.ndarray] = (math.inf, ext)
+    for up, penalty in ((2, 0.0), (0, 0.002), (1, 0.002)):
+        a, b = (k for k in (0, 1, 2) if k != up)
+        for hx, hy in ((a, b), (b, a)):
+            L = np.array([ext[hx], ext[hy], ext[up]])
+            cost = float(np.maximum(obs.extents_m - L - tol_m, 0.0).sum()) + penalty
+            if cost < best[0]:
+                best = (cost, L)
+    cost, L = best
+    if cost > 0.02:
+        return None
+    R = obs.R_world_box
+    shift = np.zeros(3)
+    for k in (0, 1):
+        missing = L[k] - obs.extents_m[k]
+        if missing <= 0:
+            continue
+        s = float(np.asarray(view_xy) @ R[:2, k])
+        if abs(s) > 0.2:
+            shift[k] = np.sign(s) * missing / 2
+    center = obs.center_m + R @ shift
+    center[2] = obs.top_m - L[2] / 2
+    return canonical(center, L, obs.yaw_rad)

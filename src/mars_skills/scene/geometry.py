@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -73,25 +74,78 @@ class GeomShapes:
         h = np.einsum("gij,gj->gi", np.abs(T[:, :3, :3]), self.half_m[keep])
         return np.stack([c - h, c + h], axis=1)
 
+    @cached_property
+    def _stacked(self) -> tuple[np.ndarray, np.ndarray]:
+        """q_g = R_gᵀ (p - t_g) for all geoms at once: p @ Rcat - bcat, (3, 3G) and (3G,)."""
+        R = self.T_object_geom[:, :3, :3]
+        Rcat = np.concatenate(list(R), axis=1)
+        bcat = np.concatenate([self.T_object_geom[g, :3, 3] @ R[g] for g in range(len(R))])
+        return Rcat, bcat
+
+    @cached_property
+    def _by_kind(self) -> list[tuple[int, np.ndarray]]:
+        return [(int(k), np.flatnonzero(self.shape == k)) for k in np.unique(self.shape)]
+
     def distance(self, p_object_m: np.ndarray) -> np.ndarray:
         """(N,) unsigned distance of points (N, 3), in the object frame, to the nearest geom
         surface (exact for boxes, spheres and cylinders)."""
-        R = self.T_object_geom[:, :3, :3]
-        t = self.T_object_geom[:, :3, 3]
-        q = np.einsum("gji,ngj->ngi", R, p_object_m[:, None, :] - t[None])  # (N, G, 3)
-        a = np.abs(q)
-        box_out = a - self.half_m[None]
-        sd_box = np.minimum(box_out.max(axis=2), 0.0) + np.linalg.norm(
-            np.maximum(box_out, 0.0), axis=2
-        )
-        sd_sphere = np.linalg.norm(q, axis=2) - self.radius_m[None]
-        dr = np.hypot(q[..., 0], q[..., 1]) - self.radius_m[None]
-        dz = a[..., 2] - self.half_h_m[None]
-        sd_cyl = np.minimum(np.maximum(dr, dz), 0.0) + np.hypot(
-            np.maximum(dr, 0.0), np.maximum(dz, 0.0)
-        )
-        sd = np.where(self.shape == 0, sd_box, np.where(self.shape == 1, sd_sphere, sd_cyl))
-        return np.asarray(np.abs(sd).min(axis=1))
+        return np.asarray(self._per_geom(p_object_m)[0].min(axis=1))
+
+    def surface(self, p_object_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """((N,) unsigned distance, (N, 3) outward unit normal of the nearest surface), both
+        in the object frame, for points (N, 3) in the object frame."""
+        dist, q = self._per_geom(p_object_m)
+        rows = np.arange(len(p_object_m))
+        best = dist.argmin(axis=1)
+        return dist[rows, best], self._normals(q[rows, best], best)
+
+    def _per_geom(self, p_object_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """((N, G) unsigned distance to each geom, (N, G, 3) points in each geom's frame)."""
+        n_pts, G = len(p_object_m), len(self.shape)
+        Rcat, bcat = self._stacked
+        q = (p_object_m @ Rcat - bcat).reshape(n_pts, G, 3)
+        dist = np.empty((n_pts, G))
+        for kind, sel in self._by_kind:
+            qs = q[:, sel]
+            x, y, z = np.abs(qs[..., 0]), np.abs(qs[..., 1]), np.abs(qs[..., 2])
+            if kind == 0:  # box: reductions over the size-3 axis are slow, so by component
+                h = self.half_m[sel]
+                ox, oy, oz = x - h[:, 0], y - h[:, 1], z - h[:, 2]
+                inside = np.minimum(np.maximum(np.maximum(ox, oy), oz), 0.0)
+                px, py, pz = np.maximum(ox, 0.0), np.maximum(oy, 0.0), np.maximum(oz, 0.0)
+                sd = inside + np.sqrt(px * px + py * py + pz * pz)
+            elif kind == 1:
+                sd = np.sqrt(x * x + y * y + z * z) - self.radius_m[sel]
+            else:
+                dr = np.hypot(x, y) - self.radius_m[sel]
+                dz = z - self.half_h_m[sel]
+                sd = np.minimum(np.maximum(dr, dz), 0.0) + np.hypot(
+                    np.maximum(dr, 0.0), np.maximum(dz, 0.0)
+                )
+            dist[:, sel] = np.abs(sd)
+        return dist, q
+
+    def _normals(self, q: np.ndarray, geom: np.ndarray) -> np.ndarray:
+        """(N, 3) object-frame outward normals at geom-frame points q (N, 3) of geoms (N,)."""
+        rows = np.arange(len(q))
+        sign = np.where(q >= 0, 1.0, -1.0)
+        k = (np.abs(q) - self.half_m[geom]).argmax(axis=1)
+        n_box = np.zeros_like(q)
+        n_box[rows, k] = sign[rows, k]
+        if len(self._by_kind) == 1 and self._by_kind[0][0] == 0:
+            n_local = n_box
+        else:
+            n_sph = q / np.maximum(np.sqrt((q * q).sum(axis=1)), 1e-12)[:, None]
+            rho = np.maximum(np.hypot(q[:, 0], q[:, 1]), 1e-12)
+            radial = (rho - self.radius_m[geom]) > (np.abs(q[:, 2]) - self.half_h_m[geom])
+            n_cyl = np.where(
+                radial[:, None],
+                np.c_[q[:, 0] / rho, q[:, 1] / rho, np.zeros(len(q))],
+                np.c_[np.zeros((len(q), 2)), sign[:, 2]],
+            )
+            kind = self.shape[geom][:, None]
+            n_local = np.where(kind == 0, n_box, np.where(kind == 1, n_sph, n_cyl))
+        return np.einsum("nij,nj->ni", self.T_object_geom[geom, :3, :3], n_local)
 
 
 def _half_extents(g: GeomSpec) -> tuple[tuple[float, float, float], int, float, float]:

@@ -21,9 +21,22 @@ StatePredicate = Literal[
     "is_on",
     "is_off",  # LED, light bulb
 ]
-Predicate = BinaryPredicate | StatePredicate
 BINARY_PREDICATES: tuple[str, ...] = get_args(BinaryPredicate)
 STATE_PREDICATES: tuple[str, ...] = get_args(StatePredicate)
+Predicate = Literal[  # one flat list, so a validation error names every valid predicate
+    "on_top_of",
+    "inside",
+    "next_to",
+    "gripping",
+    "is_open",
+    "is_closed",
+    "is_left",
+    "is_right",
+    "is_pressed",
+    "is_on",
+    "is_off",
+]
+assert set(get_args(Predicate)) == set(BINARY_PREDICATES) | set(STATE_PREDICATES)
 ROBOT_NODE = "robot"  # subject of "gripping"
 
 

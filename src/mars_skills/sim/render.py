@@ -18,6 +18,7 @@ import numpy as np
 
 from mars_skills.errors import MarsError, UnknownNameError
 from mars_skills.observation import BACKGROUND, CameraFrame, Observation
+from mars_skills.sim.framebuffer import Framebuffer
 from mars_skills.sim.world import World
 
 WRIST = "wrist"
@@ -51,7 +52,7 @@ class Cameras:
         wid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, _WRIST_MJ)
         if wid >= 0:
             self._specs[WRIST] = (wid, *wrist_size)
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._renderers: dict[tuple[int, int], Framebuffer] = {}
         labels = {i: n for i, n in enumerate(world.object_names)}
         labels[world.robot_index] = "robot"
         self.labels = labels
@@ -64,15 +65,17 @@ class Cameras:
     def names(self) -> list[str]:
         return list(self._specs)
 
-    def _renderer(self, width: int, height: int) -> mujoco.Renderer:
+    def _framebuffer(self, width: int, height: int) -> Framebuffer:
         key = (width, height)
         if key not in self._renderers:
             try:
-                self._renderers[key] = mujoco.Renderer(self.world.model, height=height, width=width)
+                self._renderers[key] = Framebuffer(self.world.model, width, height)
             except Exception as e:  # no GL at all: say how to get it
                 raise MarsError(
-                    f"cannot open an OpenGL context for rendering ({e}); install EGL (Debian: "
-                    "apt-get install libegl1 libgl1-mesa-dri) or set MUJOCO_GL=osmesa"
+                    f"cannot open an OpenGL context for rendering ({e}); without a display set "
+                    "MUJOCO_GL=egl before mujoco is first imported (importing mars_skills first "
+                    "does it), install EGL (Debian: apt-get install libegl1 libgl1-mesa-dri), "
+                    "or use MUJOCO_GL=osmesa"
                 ) from None
         return self._renderers[key]
 
@@ -86,31 +89,28 @@ class Cameras:
             raise UnknownNameError("camera mode", sorted(bad)[0], MODES)
         cid, width, height = self._specs[camera]
         m, d = self.world.model, self.world.data
-        r = self._renderer(width, height)
-        r.update_scene(d, camera=cid)
-        rgb = r.render().copy() if "rgb" in modes else np.zeros((0, 0, 3), np.uint8)
-        depth = np.zeros((0, 0), np.float32)
-        seg: np.ndarray | None = None
-        if "depth" in modes or "segmentation" in modes:
-            r.enable_segmentation_rendering()
-            raw = r.render()
-            r.disable_segmentation_rendering()
-            is_geom = raw[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)
-            ids = np.where(is_geom, self._seg_lut[np.clip(raw[..., 0], 0, None)], BACKGROUND)
-            seg = ids.astype(np.int32)
-            if "depth" in modes:
-                r.enable_depth_rendering()
-                depth = r.render().astype(np.float32)
-                r.disable_depth_rendering()
-                depth[~is_geom] = np.nan  # nothing there: a depth camera reports no return
-            if "segmentation" not in modes:
-                seg = None
+        fb = self._framebuffer(width, height)
+        want_geo = "depth" in modes or "segmentation" in modes
+        rgb, depth, geom_ids = fb.render(d, cid, "rgb" in modes, want_geo)
+        seg = None
+        if geom_ids is not None and depth is not None:
+            is_geom = geom_ids >= 0
+            depth[~is_geom] = np.nan  # nothing there: a depth camera reports no return
+            seg = np.where(is_geom, self._seg_lut[np.clip(geom_ids, 0, None)], BACKGROUND)
+            seg = seg.astype(np.int32)
         R = d.cam_xmat[cid].reshape(3, 3) @ _OPENCV_FROM_MJ
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, d.cam_xpos[cid]
         K = intrinsics(float(m.cam_fovy[cid]), width, height)
         return CameraFrame(
-            name=camera, rgb=rgb, depth_m=depth, segmentation=seg, K=K, T_world_camera=T
+            name=camera,
+            rgb=rgb if rgb is not None else np.zeros((0, 0, 3), np.uint8),
+            depth_m=depth
+            if "depth" in modes and depth is not None
+            else np.zeros((0, 0), np.float32),
+            segmentation=seg if "segmentation" in modes else None,
+            K=K,
+            T_world_camera=T,
         )
 
     def observe(

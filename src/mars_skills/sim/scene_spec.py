@@ -214,6 +214,16 @@ class SceneSpec(_Strict):
 
         raise UnknownNameError("object", name, [o.name for o in self.objects])
 
+    def jointed_ancestor(self, name: str) -> str | None:
+        """The object itself if it has a joint, else its nearest jointed ancestor (a drawer's
+        handle moves with the drawer); None for objects that move with nothing."""
+        obj: ObjectSpec | None = self.object(name)
+        while obj is not None:
+            if obj.joint is not None:
+                return obj.name
+            obj = self.object(obj.parent) if obj.parent else None
+        return None
+
     def joint_axis_world(self, name: str) -> tuple[float, float, float]:
         """Unit opening direction (joint value increasing) of a jointed object, in the world.
 

@@ -30,6 +30,7 @@ _N_ARM = 6
 _HOLD_KP_PER_NM = 12.0  # joint-hold stiffness: Kp_i = 12 rad⁻¹ × torque limit_i
 _HOLD_ZETA = 1.0
 _WELD_REACH_M = 0.01  # weld mode attaches an object whose surface is this close to the pad
+SETTLE_S = 0.1  # simulated settling after a reset
 
 
 class World:
@@ -54,6 +55,7 @@ class World:
         self.data = mujoco.MjData(self.model)
         self._index()
         self._q_hold = np.array(self.robot.q_home_rad, dtype=float)
+        self._qd_hold = np.zeros(_N_ARM)
         self._tau_cmd = np.zeros(_N_ARM)
         self._torque_mode = False
         self._indicator_on: dict[str, bool] = {}
@@ -165,8 +167,7 @@ class World:
             if ind.mode == "level":  # a switch's light follows the lever: put the lever there
                 self._write_joint(ind.driver, self._level_driver_value(ind.driver, on))
         self.data.qpos[self._arm_qadr] = self.robot.q_home_rad
-        self._q_hold = np.array(self.robot.q_home_rad, dtype=float)
-        self._torque_mode = False
+        self.hold_joints(np.array(self.robot.q_home_rad, dtype=float))
         self._tau_cmd[:] = 0.0
         if self.robot.gripper == "parallel":
             self.set_gripper_opening(0.085)
@@ -174,6 +175,11 @@ class World:
         else:
             self.set_vacuum(False)
         self._sync_indicators(initial=True)
+        mujoco.mj_forward(self.model, self.data)
+        # let free objects settle onto their supports (scene files place them a hair above),
+        # so contacts exist from the first snapshot on; then restart the clock
+        self.step(round(SETTLE_S / self.timestep_s))
+        self.data.time = 0.0
         mujoco.mj_forward(self.model, self.data)
 
     def step(self, n: int = 1) -> None:
@@ -197,11 +203,16 @@ class World:
         return float(self.model.opt.timestep)
 
     # ------------------------------------------------------------------ arm channel
-    def hold_joints(self, q_rad: np.ndarray | None = None) -> None:
-        """Joint-hold mode: PD + gravity compensation to `q_rad` (default: where the arm is)."""
+    def hold_joints(
+        self, q_rad: np.ndarray | None = None, qd_rad_s: np.ndarray | None = None
+    ) -> None:
+        """Joint-position mode: PD + gravity compensation tracking `q_rad` (default: where the
+        arm is) moving at `qd_rad_s` (default: at rest); the target advances with that
+        velocity between calls, as a streamed joint trajectory does on a real controller."""
         self._q_hold = np.array(
             self.data.qpos[self._arm_qadr] if q_rad is None else q_rad, dtype=float
         )
+        self._qd_hold = np.zeros(_N_ARM) if qd_rad_s is None else np.array(qd_rad_s, dtype=float)
         self._torque_mode = False
 
     def set_joint_torques(self, tau_nm: np.ndarray) -> None:
@@ -226,7 +237,12 @@ class World:
             q, qd = d.qpos[self._arm_qadr], d.qvel[self._arm_vadr]
             m_diag = d.M[self._arm_mdiag]  # joint-space inertia seen by each joint
             kd = 2.0 * _HOLD_ZETA * np.sqrt(self._kp * m_diag)
-            tau = self._kp * (self._q_hold - q) - kd * qd + d.qfrc_bias[self._arm_vadr]
+            tau = (
+                self._kp * (self._q_hold - q)
+                + kd * (self._qd_hold - qd)
+                + d.qfrc_bias[self._arm_vadr]
+            )
+            self._q_hold = self._q_hold + self._qd_hold * self.model.opt.timestep
             tau = np.clip(tau, -self.torque_max_nm, self.torque_max_nm)
         self.data.ctrl[self._arm_act] = tau
 
@@ -340,10 +356,17 @@ class World:
         total = np.zeros(3)
         f6 = np.zeros(6)
         robot = self.robot_index
+        # suction holds by pulling the object onto the pad: that pad contact is the grasp
+        # itself (internal to gripper + object), not a force from the environment
+        pad = (
+            self._pad_geom
+            if self.robot.gripper == "vacuum" and self.data.ctrl[self._vac_act] > 0.5
+            else -1
+        )
         for i in range(d.ncon):
             c = d.contact[i]
             a, b = self.geom_object[c.geom1], self.geom_object[c.geom2]
-            if (a == robot) == (b == robot):
+            if (a == robot) == (b == robot) or pad in (c.geom1, c.geom2):
                 continue
             mujoco.mj_contactForce(m, d, i, f6)
             f_world = c.frame.reshape(3, 3).T @ f6[:3]  # contact frame -> world
@@ -354,9 +377,11 @@ class World:
     def T_world_base(self) -> np.ndarray:
         """(4, 4) pose of the arm's base in the world."""
         b = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "robot/base")
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, self.model.body_quat[b])  # the base is fixed to the world
         T = np.eye(4)
-        T[:3, :3] = self.data.xmat[b].reshape(3, 3)
-        T[:3, 3] = self.data.xpos[b]
+        T[:3, :3] = R.reshape(3, 3)
+        T[:3, 3] = self.model.body_pos[b]
         return T
 
     def proprioception(self) -> Proprioception:

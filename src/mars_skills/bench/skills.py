@@ -1,0 +1,127 @@
+"""`mars bench skills`: run the reference skills on fresh seeds; oracle success per (task, robot).
+
+The cases come from `benchmark.json` in the skills folder (default `examples/skills`): each names
+a task, its scene, a skill or plan document, and the robots to run it on. Every document runs
+unchanged on every robot listed, which gives the cross-embodiment matrix. Success is the task
+oracle's verdict (simulator ground truth, scoring only) after the document ran and the scene
+came to rest. Seeds are 0 … trials−1, so runs are reproducible.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mars_skills.errors import MarsError
+
+REST_S = 0.5
+
+
+@dataclass(frozen=True)
+class Case:
+    task: str
+    scene: str
+    document: str
+    robots: tuple[str, ...]
+
+
+def load_cases(folder: Path) -> list[Case]:
+    path = folder / "benchmark.json"
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+        return [
+            Case(c["task"], c["scene"], c["document"], tuple(c["robots"])) for c in raw["cases"]
+        ]
+    except FileNotFoundError:
+        raise MarsError(
+            f"{path}: no benchmark file; pass --skills with the folder of the "
+            "reference skills (examples/skills in the repository)"
+        ) from None
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise MarsError(f"{path}: not a benchmark file ({e})") from None
+
+
+def run_trial(folder: str, case: Case, robot: str, seed: int) -> dict[str, Any]:
+    """One seeded trial in a fresh session (runs in a worker process)."""
+    from mars_skills.sim.session import SimSession
+    from mars_skills.sim.tasks import get_task
+    from mars_skills.skill import load_document
+
+    doc = load_document(Path(folder) / case.document)
+    session = SimSession(case.scene, robot=robot)
+    try:
+        task = get_task(session.scene.name, case.task)
+        session.reset(seed)
+        start = session.world.snapshot()
+        wall0 = time.perf_counter()
+        reports = session.run(doc)
+        wall = time.perf_counter() - wall0
+        session.world.step(round(REST_S / session.world.timestep_s))
+        ok = task.success(start, session.world.snapshot())
+        sim_s = sum(r.duration_s for r in reports)
+        return {
+            "task": case.task,
+            "robot": robot,
+            "seed": seed,
+            "success": ok,
+            "statuses": [r.status for r in reports],
+            "sim_s": sim_s,
+            "wall_s": wall,
+        }
+    finally:
+        session.close()
+
+
+def run(
+    folder: Path,
+    trials: int,
+    workers: int = 1,
+    tasks: list[str] | None = None,
+    robots: list[str] | None = None,
+) -> dict[str, Any]:
+    """Every case × robot × seed; JSON-ready summary with per-trial rows."""
+    cases = [c for c in load_cases(folder) if not tasks or c.task in tasks]
+    jobs = [
+        (str(folder), c, r, s)
+        for c in cases
+        for r in c.robots
+        if not robots or r in robots
+        for s in range(trials)
+    ]
+    t0 = time.perf_counter()
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            rows = list(pool.map(run_trial, *zip(*jobs, strict=True)))
+    else:
+        rows = [run_trial(*j) for j in jobs]
+    summary = []
+    for c in cases:
+        for r in c.robots:
+            mine = [x for x in rows if x["task"] == c.task and x["robot"] == r]
+            if not mine:
+                continue
+            sim = sum(x["sim_s"] for x in mine)
+            wall = sum(x["wall_s"] for x in mine)
+            summary.append(
+                {
+                    "task": c.task,
+                    "robot": r,
+                    "document": c.document,
+                    "trials": len(mine),
+                    "success_rate": sum(x["success"] for x in mine) / len(mine),
+                    "median_sim_s": statistics.median(x["sim_s"] for x in mine),
+                    "real_time_factor": sim / wall if wall > 0 else None,
+                }
+            )
+    return {
+        "benchmark": "skills",
+        "trials": trials,
+        "wall_s": time.perf_counter() - t0,
+        "summary": summary,
+        "rows": rows,
+    }

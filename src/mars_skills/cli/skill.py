@@ -1,0 +1,183 @@
+"""`mars skill schema|validate|run` and `mars bench control|skills`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.table import Table
+
+from mars_skills.cli.common import (
+    JsonOpt,
+    RobotOpt,
+    SceneOpt,
+    SeedOpt,
+    bench_app,
+    err,
+    out,
+    print_json,
+    user_errors,
+)
+
+skill_app = typer.Typer(no_args_is_help=True, help="Skills as JSON documents: schema, check, run.")
+
+
+@skill_app.command("schema")
+def schema() -> None:
+    """Print the JSON Schema of a skill document."""
+    from mars_skills.skill import skill_schema
+
+    print_json(skill_schema())
+
+
+@skill_app.command("validate")
+def validate(
+    files: Annotated[list[Path], typer.Argument(help="Skill or plan JSON files.")],
+) -> None:
+    """Check skill/plan files; name every bad field (one line each). Exit 2 if any is bad."""
+    from mars_skills.skill import SkillFileError, load_document
+
+    bad = 0
+    for f in files:
+        try:
+            doc = load_document(f)
+        except SkillFileError as e:
+            bad += 1
+            for line in str(e).splitlines():
+                err.print(
+                    f"[bold red]error:[/] {line}", highlight=False, soft_wrap=True, markup=True
+                )
+            continue
+        out.print(f"ok: {f} ({doc.kind} {doc.name!r})", highlight=False)
+    if bad:
+        raise typer.Exit(2)
+
+
+@skill_app.command("run")
+@user_errors
+def run(
+    file: Annotated[Path, typer.Argument(help="A skill or plan JSON file.")],
+    scene: SceneOpt = "tabletop",
+    robot: RobotOpt = None,
+    seed: SeedOpt = 0,
+    task: Annotated[str | None, typer.Option(help="Score with this task's oracle.")] = None,
+    video: Annotated[Path | None, typer.Option(help="Write a .gif or .mp4 of the run.")] = None,
+    camera: Annotated[str, typer.Option(help="Camera for --video.")] = "front",
+    graph: Annotated[str, typer.Option(help="perception (default) or truth (debug only).")] = (
+        "perception"
+    ),
+    as_json: JsonOpt = False,
+) -> None:
+    """Execute a skill (or plan) and print the execution report and, with --task, the oracle."""
+    from mars_skills.errors import UnknownNameError
+    from mars_skills.sim.session import FrameRecorder, SimSession
+    from mars_skills.sim.tasks import get_task
+    from mars_skills.skill import load_document
+
+    doc = load_document(file)
+    if graph not in ("perception", "truth"):
+        raise UnknownNameError("graph source", graph, ("perception", "truth"))
+    session = SimSession(scene, robot=robot, graph=graph)  # type: ignore[arg-type]
+    oracle = get_task(session.scene.name, task) if task else None
+    session.reset(seed)
+    recorder = FrameRecorder(session, camera) if video else None
+    session.frame_hook = recorder
+    start = session.world.snapshot()
+    reports = session.run(doc)
+    result: dict[str, Any] = {
+        "scene": session.scene.name,
+        "robot": session.robot.name,
+        "seed": seed,
+        "document": doc.name,
+        "reports": [r.to_dict() for r in reports],
+    }
+    if oracle is not None:
+        session.world.step(int(0.5 / session.world.timestep_s))  # let things come to rest
+        result["task"] = {
+            "name": oracle.name,
+            "success": oracle.success(start, session.world.snapshot()),
+        }
+    if recorder is not None and video is not None:
+        result["video"] = str(recorder.save(video))
+    session.close()
+    if as_json:
+        print_json(result)
+        return
+    t = Table(
+        "skill", "status", "sim s", "wall s", "reason", title=f"{doc.name} on {result['robot']}"
+    )
+    for r in reports:
+        t.add_row(r.skill, r.status, f"{r.duration_s:.2f}", f"{r.wall_time_s:.2f}", r.reason)
+    out.print(t)
+    for r in reports:
+        if r.telemetry is not None:
+            tel = r.telemetry
+            out.print(
+                f"{r.skill}: path {tel.tcp_path_length_m:.2f} m, peak force "
+                f"{tel.peak_contact_force_n:.0f} N, gripper events "
+                f"{len(tel.gripper_events)}, target moved {tel.target_displacement_m} m"
+            )
+    if "task" in result:
+        ok = result["task"]["success"]
+        out.print(
+            f"oracle {result['task']['name']}: "
+            + ("[green]success[/]" if ok else "[red]failure[/]")
+        )
+    if "video" in result:
+        out.print(f"video: {result['video']}")
+
+
+@bench_app.command("control")
+@user_errors
+def bench_control(as_json: JsonOpt = False) -> None:
+    """MPC solve, OSC step and IK step times per robot (median, p90)."""
+    from mars_skills.bench import control
+
+    result = control.run()
+    if as_json:
+        print_json(result)
+        return
+    out.print_json(data=result)
+
+
+@bench_app.command("skills")
+@user_errors
+def bench_skills(
+    trials: Annotated[int, typer.Option(help="Seeds per (task, robot): 0 … trials−1.")] = 10,
+    skills: Annotated[Path, typer.Option(help="Folder with benchmark.json.")] = Path(
+        "examples/skills"
+    ),
+    workers: Annotated[int, typer.Option(help="Worker processes.")] = 1,
+    task: Annotated[list[str] | None, typer.Option(help="Only these tasks.")] = None,
+    robot: Annotated[list[str] | None, typer.Option(help="Only these robots.")] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Oracle success of the reference skills per (task, robot), each document unchanged on
+    every robot it lists (the cross-embodiment matrix)."""
+    from mars_skills.bench import skills as bench
+
+    result = bench.run(skills, trials, workers, task, robot)
+    if as_json:
+        print_json(result)
+        return
+    t = Table(
+        "task",
+        "robot",
+        "document",
+        "success",
+        "median sim s",
+        "RTF",
+        title=f"reference skills, {trials} seeds each",
+    )
+    for r in result["summary"]:
+        rtf = r["real_time_factor"]
+        t.add_row(
+            r["task"],
+            r["robot"],
+            r["document"],
+            f"{100 * r['success_rate']:.0f}%",
+            f"{r['median_sim_s']:.1f}",
+            f"{rtf:.1f}×" if rtf else "-",
+        )
+    out.print(t)

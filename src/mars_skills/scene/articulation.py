@@ -1,0 +1,230 @@
+"""Articulation and light states from what the cameras see, against a calibrated map.
+
+A jointed part (drawer, sliding door, button, switch) is known from the scene file: its shape,
+its pose with the joint at 0 and its joint axis. Its displacement is the value that best lays
+the part's shape onto its observed points (1-D search, mean point-to-surface distance truncated
+at 1 cm). A light's state is the declared colour (on or off) closest in direction to the median
+colour of its pixels. Simulator joints and indicator flags are never read here.
+
+State predicates (the same functions label the truth graph):
+- drawer: `is_open` when pulled out more than half its range, else `is_closed`;
+- sliding door: `is_left` when it stands left of the middle of its travel as seen by the robot
+  (the base's +y), else `is_right`;
+- button: `is_pressed` past its indicator's threshold (else half its stroke);
+- light: `is_on` / `is_off`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mars_skills.scene.geometry import (
+    GeomShapes,
+    geom_shapes,
+    joint_motion,
+    joint_range,
+    rest_pose,
+)
+from mars_skills.scene.graph import ArticulationKind, ArticulationState, LightState
+from mars_skills.scene.relation import StatePredicate
+from mars_skills.sim.scene_spec import JointSpec, SceneSpec
+
+MAX_POINTS = 64  # points used per fit (evenly strided subsample)
+TRUNCATE_M = 0.01
+MIN_POINTS = 8
+SAME_HUE_RAD = 0.15  # declared on/off colours closer than this differ only in brightness
+
+
+@dataclass(frozen=True)
+class ArticulatedPart:
+    """A jointed object of the map. `T_world_rest` (4, 4) its pose at joint 0; `left_sign`
+    +1 when increasing the joint moves it toward the robot's left; `threshold` where its
+    state label flips (m or rad)."""
+
+    name: str
+    kind: ArticulationKind
+    joint: JointSpec
+    shapes: GeomShapes
+    T_world_rest: np.ndarray
+    range: tuple[float, float]
+    threshold: float
+    left_sign: float
+
+    def T_world_part(self, value: float) -> np.ndarray:
+        return self.T_world_rest @ joint_motion(self.joint, value)
+
+    def labels(self, value: float) -> tuple[StatePredicate, ...]:
+        """State predicates that hold at displacement `value`."""
+        if self.kind == "drawer":
+            return ("is_open",) if value > self.threshold else ("is_closed",)
+        if self.kind == "sliding_door":
+            return ("is_left",) if (value - self.threshold) * self.left_sign > 0 else ("is_right",)
+        if self.kind == "button":
+            return ("is_pressed",) if value > self.threshold else ()
+        return ()
+
+
+def _kind(label: str, name: str, joint: JointSpec) -> ArticulationKind:
+    text = f"{label} {name}".lower()
+    if "drawer" in text:
+        return "drawer"
+    if "door" in text or "slider" in text:
+        return "sliding_door"
+    if "button" in text:
+        return "button"
+    return "slide" if joint.type == "slide" else "hinge"
+
+
+def articulated_parts(scene: SceneSpec, T_world_base: np.ndarray) -> dict[str, ArticulatedPart]:
+    """Every jointed object of the scene as an `ArticulatedPart`, by name."""
+    left_world = T_world_base[:3, 1]
+    press = {i.driver: i.threshold for i in scene.indicators}
+    parts = {}
+    for obj in scene.objects:
+        if obj.joint is None:
+            continue
+        lo, hi = joint_range(obj.joint)
+        kind = _kind(obj.label, obj.name, obj.joint)
+        T_rest = rest_pose(scene, obj.name)
+        axis = T_rest[:3, :3] @ np.asarray(obj.joint.axis, dtype=float)
+        threshold = press.get(obj.name, (lo + hi) / 2) if kind == "button" else (lo + hi) / 2
+        parts[obj.name] = ArticulatedPart(
+            name=obj.name,
+            kind=kind,
+            joint=obj.joint,
+            shapes=geom_shapes(obj),
+            T_world_rest=T_rest,
+            range=(lo, hi),
+            threshold=float(threshold),
+            left_sign=1.0 if float(axis @ left_world) >= 0 else -1.0,
+        )
+    return parts
+
+
+def _to_object(part: ArticulatedPart, p_rest: np.ndarray, value: float) -> np.ndarray:
+    """Rest-frame vectors or points (N, 3) into the part frame at `value` (rotation only for
+    vectors of a slide: pass points through `_points_at`)."""
+    return p_rest @ joint_motion(part.joint, value)[:3, :3]
+
+
+def _points_at(part: ArticulatedPart, p_rest: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(V, N, 3) rest-frame points expressed in the part frame at each joint value."""
+    if part.joint.type == "slide":
+        axis = np.asarray(part.joint.axis, dtype=float)
+        axis = axis / np.linalg.norm(axis)
+        return p_rest[None] - values[:, None, None] * axis
+    return np.stack([_to_object(part, p_rest, float(v)) for v in values])
+
+
+def _cost(
+    part: ArticulatedPart, p_rest: np.ndarray, v_rest: np.ndarray | None, values: np.ndarray
+) -> np.ndarray:
+    """(V,) mean point cost at each joint value (V,): the distance to the part's surface,
+    truncated at 1 cm — and, when the camera → point rays `v_rest` (N, 3) are given, the
+    full 1 cm where that surface faces away from the camera (a point cannot have been seen
+    on a back face; this picks the right basin, e.g. a button cap's top, not its bottom)."""
+    n = len(p_rest)
+    p_obj = _points_at(part, p_rest, values).reshape(-1, 3)
+    if v_rest is None:
+        d = np.minimum(part.shapes.distance(p_obj), TRUNCATE_M).reshape(len(values), n)
+        return np.asarray(d.mean(axis=1))
+    d, normal = part.shapes.surface(p_obj)
+    d = np.minimum(d, TRUNCATE_M).reshape(len(values), n)
+    normal = normal.reshape(len(values), n, 3)
+    if part.joint.type == "slide":
+        back = np.einsum("vnk,nk->vn", normal, v_rest) > 0
+    else:
+        v_obj = np.stack([_to_object(part, v_rest, float(v)) for v in values])
+        back = np.einsum("vnk,vnk->vn", normal, v_obj) > 0
+    return np.asarray(np.where(back, TRUNCATE_M, d).mean(axis=1))
+
+
+def estimate_articulation(
+    part: ArticulatedPart, points_m: np.ndarray, p_world_camera_m: np.ndarray | None = None
+) -> ArticulationState | None:
+    """Displacement of `part` from its observed world points (N, 3) (None below 8 points);
+    `p_world_camera_m` (N, 3): the position of the camera that saw each point, which rules
+    out fits that put points on faces turned away from their camera.
+
+    Coarse grid (2 cm or 4°) over the range plus a margin refined
+    five-fold three times around the best value (to 0.16 mm or 0.03°); clipped to the range.
+    """
+    if len(points_m) < MIN_POINTS:
+        return None
+    step = max(1, len(points_m) // MAX_POINTS)
+    pts = points_m[::step]
+    R_inv = part.T_world_rest[:3, :3].T
+    p_rest = (pts - part.T_world_rest[:3, 3]) @ R_inv.T
+    v_rest = None
+    if p_world_camera_m is not None:
+        v_rest = (pts - p_world_camera_m[::step]) @ R_inv.T
+    lo, hi = part.range
+    step_v = 0.02 if part.joint.type == "slide" else np.radians(4.0)
+    grid = np.arange(lo - step_v / 2, hi + step_v, step_v)
+    best = float(grid[int(np.argmin(_cost(part, p_rest, v_rest, grid)))])
+    for level in range(3):  # refine five-fold thrice: 4, 0.8, 0.16 mm (0.8°, 0.16°, 0.03°)
+        grid = best + np.linspace(-step_v, step_v, 11)
+        rays = v_rest if level == 0 else None  # the basin is chosen; plain distance is enough
+        best = float(grid[int(np.argmin(_cost(part, p_rest, rays, grid)))])
+        step_v /= 5
+    value = float(np.clip(best, lo, hi))
+    p_obj = _points_at(part, p_rest, np.array([value]))[0]
+    residual = float(np.median(part.shapes.distance(p_obj)))
+    return ArticulationState(
+        kind=part.kind,
+        value=value,
+        range=part.range,
+        labels=part.labels(value),
+        residual_m=residual,
+        point_count=len(points_m),
+    )
+
+
+@dataclass(frozen=True)
+class LightModel:
+    """A light of the map: its object, and the declared on/off colours (rgb 0 … 1)."""
+
+    name: str
+    object: str
+    on_rgb: np.ndarray
+    off_rgb: np.ndarray
+
+
+def light_models(scene: SceneSpec) -> dict[str, LightModel]:
+    """Lights by the name of the object that shows them."""
+    return {
+        i.object: LightModel(i.name, i.object, np.array(i.on_rgba[:3]), np.array(i.off_rgba[:3]))
+        for i in scene.indicators
+    }
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    if na < 1e-9 or nb < 1e-9:
+        return float(np.pi / 2)
+    return float(np.arccos(np.clip(a @ b / (na * nb), -1.0, 1.0)))
+
+
+def estimate_light(model: LightModel, rgb: np.ndarray) -> LightState | None:
+    """On/off from the light's pixels (N, 3) uint8; None below 8 pixels.
+
+    Chooses the declared colour whose direction in RGB space is closest to the median pixel
+    colour (shading scales brightness, not direction). When the two declared colours share a
+    direction, brightness decides: on if brighter than the mean of the two declared colours
+    at 80 % shading.
+    """
+    if len(rgb) < MIN_POINTS:
+        return None
+    obs = np.median(rgb.astype(float), axis=0) / 255.0
+    if _angle(model.on_rgb, model.off_rgb) < SAME_HUE_RAD:
+        b_on, b_off = float(np.linalg.norm(model.on_rgb)), float(np.linalg.norm(model.off_rgb))
+        mid, b_obs = 0.8 * (b_on + b_off) / 2, float(np.linalg.norm(obs))
+        on = (b_obs > mid) == (b_on > b_off)
+        conf = min(1.0, abs(b_obs - mid) / max(mid, 1e-6))
+    else:
+        a_on, a_off = _angle(obs, model.on_rgb), _angle(obs, model.off_rgb)
+        on = a_on < a_off
+        conf = float(abs(a_off - a_on) / max(a_on + a_off, 1e-9))
+    return LightState(on=on, rgb=(float(obs[0]), float(obs[1]), float(obs[2])), confidence=conf)

@@ -1,0 +1,175 @@
+"""Grasp candidates per object — top, front, left, right — ranked for the current embodiment.
+
+"left"/"right"/"front" are the box faces facing the robot's left (base +y), right and the robot
+itself (base -x); "top" comes down along -z. A candidate is the TCP pose at contact: tool z
+along the approach direction, fingers closing along tool y. It is feasible when the gripper
+can take it (parallel: the width across the fingers is at most the opening minus 5 mm; vacuum:
+a face at least 3 cm wide and, for "top", a closed top), reachable when the grasp and its
+10 cm pre-grasp are within the arm's reach of the shoulder, and its clearance is the free
+distance from the approach path (2 … 15 cm out) to every other object's parts.
+
+score = 0 when infeasible or unreachable, else 0.5·reach margin + 0.5·clearance, where reach
+margin = clip((reach - distance) / (0.3 reach), 0, 1) and clearance = clip(clearance / 5 cm,
+0, 1). Candidates come best first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mars_skills.robots import RobotSpec
+from mars_skills.scene.boxes import YawBox, aabb_distance_m
+from mars_skills.scene.graph import GraspCandidate, GraspName
+
+PREGRASP_M = 0.10
+CORRIDOR_M = np.linspace(0.02, 0.15, 6)
+CLEARANCE_CAP_M = 0.2
+CLEARANCE_GOOD_M = 0.05
+FURNITURE_M = 0.35  # objects wider than this get no grasp candidates
+FINGER_MARGIN_M = 0.005
+VACUUM_MIN_FACE_M = 0.03
+PARALLEL_OPENING_M = 0.085
+_UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class Embodiment:
+    """What ranking needs of the arm: gripper kind, reach (m) from the shoulder (3,) world,
+    and the robot's forward (base +x) and left (base +y) directions in the world (3,)."""
+
+    name: str
+    gripper: str
+    reach_m: float
+    p_world_shoulder_m: np.ndarray
+    forward_world: np.ndarray
+    left_world: np.ndarray
+
+    @classmethod
+    def of(cls, robot: RobotSpec, T_world_base: np.ndarray) -> Embodiment:
+        shoulder = T_world_base @ np.array([0.0, 0.0, robot.base_height_m + robot.dh[0].d_m, 1])
+        return cls(
+            name=robot.name,
+            gripper=robot.gripper,
+            reach_m=robot.reach_m,
+            p_world_shoulder_m=shoulder[:3],
+            forward_world=T_world_base[:3, 0].copy(),
+            left_world=T_world_base[:3, 1].copy(),
+        )
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+def quat_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z), w ≥ 0, of a rotation matrix (3, 3)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q = (0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s)
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = ((R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s)
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = ((R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s)
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = ((R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s)
+    sign = -1.0 if q[0] < 0 else 1.0
+    return (float(sign * q[0]), float(sign * q[1]), float(sign * q[2]), float(sign * q[3]))
+
+
+def _frame(approach: np.ndarray, finger: np.ndarray) -> tuple[float, float, float, float]:
+    z = approach / np.sqrt(approach @ approach)
+    y = finger - (finger @ z) * z
+    y = y / np.sqrt(y @ y)
+    return quat_from_matrix(np.column_stack([_cross(y, z), y, z]))
+
+
+def _clearance(p: np.ndarray, approach: np.ndarray, obstacles: np.ndarray) -> float:
+    if len(obstacles) == 0:
+        return CLEARANCE_CAP_M
+    path = p[None] - CORRIDOR_M[:, None] * approach[None]
+    return float(min(aabb_distance_m(path, obstacles).min(), CLEARANCE_CAP_M))
+
+
+def _faces(box: YawBox, emb: Embodiment) -> list[tuple[GraspName, np.ndarray, np.ndarray, float]]:
+    """(name, contact point, approach, face height) of the side faces facing the robot's
+    front, left and right."""
+    R = box.R_world_box
+    normals = [R[:, 0], -R[:, 0], R[:, 1], -R[:, 1]]
+    half = [box.extents_m[0] / 2] * 2 + [box.extents_m[1] / 2] * 2
+    out = []
+    for name, want in (
+        ("front", -emb.forward_world),
+        ("left", emb.left_world),
+        ("right", -emb.left_world),
+    ):
+        k = int(np.argmax([n @ want for n in normals]))
+        p = box.center_m + normals[k] * half[k]
+        out.append((name, p, -normals[k], float(box.extents_m[2])))
+    return out  # type: ignore[return-value]
+
+
+def grasp_candidates(
+    box: YawBox, obstacles: np.ndarray, emb: Embodiment, top_open: bool = False
+) -> tuple[GraspCandidate, ...]:
+    """Ranked candidates for an object with box `box`; `obstacles` (P, 2, 3) the world
+    bounds of every other object's parts (for clearance); `top_open` marks a hollow top (no
+    suction face). Empty for furniture."""
+    if max(box.extents_m[0], box.extents_m[1]) > FURNITURE_M:
+        return ()
+    R = box.R_world_box
+    short = R[:, 0] if box.extents_m[0] <= box.extents_m[1] else R[:, 1]
+    top = np.array([box.center_m[0], box.center_m[1], box.top_m])
+    specs: list[tuple[GraspName, np.ndarray, np.ndarray, np.ndarray, float, float]] = [
+        ("top", top, -_UP, short, float(min(box.extents_m[:2])), float(min(box.extents_m[:2])))
+    ]
+    for name, p, approach, height in _faces(box, emb):
+        finger = _cross(_UP, approach)
+        width = float(
+            abs(finger @ R[:, 0]) * box.extents_m[0] + abs(finger @ R[:, 1]) * box.extents_m[1]
+        )
+        specs.append((name, p, approach, finger, width, min(width, height)))
+    out = []
+    for name, p, approach, finger, width, face in specs:
+        reason = ""
+        if emb.gripper == "vacuum":
+            if face < VACUUM_MIN_FACE_M:
+                reason = f"face {100 * face:.1f} cm is narrower than the suction cup needs"
+            elif name == "top" and top_open:
+                reason = "open top: nothing to seal on"
+        elif width > PARALLEL_OPENING_M - FINGER_MARGIN_M:
+            reason = f"{100 * width:.1f} cm is wider than the gripper opens"
+        pre = p - PREGRASP_M * approach
+        dist = max(
+            np.linalg.norm(p - emb.p_world_shoulder_m), np.linalg.norm(pre - emb.p_world_shoulder_m)
+        )
+        reachable = bool(dist <= emb.reach_m)
+        if not reachable and not reason:
+            reason = f"{dist:.2f} m from the shoulder, reach {emb.reach_m:.2f} m"
+        clearance = _clearance(p, approach, obstacles)
+        score = 0.0
+        if not reason:
+            margin = float(np.clip((emb.reach_m - dist) / (0.3 * emb.reach_m), 0.0, 1.0))
+            score = 0.5 * margin + 0.5 * float(np.clip(clearance / CLEARANCE_GOOD_M, 0.0, 1.0))
+        out.append(
+            GraspCandidate(
+                name=name,
+                position_m=(float(p[0]), float(p[1]), float(p[2])),
+                quat_wxyz=_frame(approach, finger),
+                approach=(float(approach[0]), float(approach[1]), float(approach[2])),
+                width_m=width,
+                clearance_m=clearance,
+                reachable=reachable,
+                score=round(score, 4),
+                reason=reason,
+            )
+        )
+    out.sort(key=lambda g: -g.score)
+    return tuple(out)

@@ -1,0 +1,359 @@
+"""The perception pipeline: Observation → SceneGraph, keeping track state between updates.
+
+Stages (`timings_ms` holds the last update's time per stage):
+- segment: the `Segmenter` (sim ids by default, or geometric planes + clusters);
+- lift: masked pixels → fused world points (fixtures without joints or lights are only counted);
+- boxes: a yaw box per object — a free object named by the segmenter gets its known shape from
+  the scene file posed on its points ("model"), an anonymous cluster a box fitted to its points
+  ("observed"), a fixture the map's geometry ("map");
+- articulation: joint values of jointed fixtures from their points, lights from their pixels;
+- tracking: stable ids; an object unseen for up to `max_hidden_s` stays, hidden;
+- relations: `relations.infer_relations` plus the state predicates;
+- grasps: ranked candidates per object for this robot.
+Bad input never raises: no frames, no valid depth or nothing segmented give an empty graph whose
+`reason` says so (the tracker is left as it was).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from mars_skills.observation import CameraFrame, Observation
+from mars_skills.robots import RobotSpec
+from mars_skills.scene.articulation import estimate_articulation, estimate_light
+from mars_skills.scene.boxes import fit_model_box, fit_yaw_box
+from mars_skills.scene.graph import (
+    ArticulationState,
+    LightState,
+    NodeSource,
+    ObjectNode,
+    RobotSummary,
+    SceneGraph,
+    sort_relations,
+)
+from mars_skills.scene.grasps import Embodiment, grasp_candidates
+from mars_skills.scene.lifting import LiftedPoints, group_by_key, inlier_mask, lift_segments
+from mars_skills.scene.relation import Relation
+from mars_skills.scene.relations import NodeShape, infer_relations
+from mars_skills.scene.scene_map import MapObject, SceneMap, base_pose, caption_words
+from mars_skills.scene.segmenters import Segmentation, Segmenter, SegmentInfo, SimSegmenter
+from mars_skills.scene.tracking import Detection, Tracker
+from mars_skills.scene.visibility import top_is_open, view_direction_xy, visible_fraction
+from mars_skills.sim.scene_spec import SceneSpec
+
+OBSERVED_TRIM = 3  # boxes fitted to bare points ignore 3 extreme points a side (depth noise)
+SUPPORT_SLAB_M = 0.02  # a support surface's part: its top 2 cm
+STAGES = ("segment", "lift", "boxes", "articulation", "tracking", "relations", "grasps", "graph")
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """min_points: fewer (valid) pixels than this and an object counts as not seen;
+    max_hidden_s: how long an unseen object stays in the graph; object_models: pose the
+    scene file's shape of a named free object on its points instead of fitting a bare box."""
+
+    min_points: int = 15
+    max_hidden_s: float = 2.0
+    object_models: bool = True
+    grasps: bool = True
+
+
+@dataclass
+class _Seen:
+    """One object seen in this update, before it has a track id."""
+
+    name: str | None
+    label: str
+    caption: str
+    shape: NodeShape
+    source: NodeSource
+    count: int
+    per_camera: dict[int, int]
+    articulation: ArticulationState | None = None
+    light: LightState | None = None
+    top_open: bool = False
+    support: bool = False
+
+
+class Perception:
+    """`Perception(scene, robot)`; `update(obs)` per frame. `T_world_base` defaults to the
+    scene's placement of `robot`; `segmenter` to `SimSegmenter()`."""
+
+    def __init__(
+        self,
+        scene: SceneSpec,
+        robot: RobotSpec,
+        T_world_base: np.ndarray | None = None,
+        segmenter: Segmenter | None = None,
+        config: PerceptionConfig | None = None,
+    ) -> None:
+        self.scene, self.robot = scene, robot
+        self.T_world_base = base_pose(scene, robot.name) if T_world_base is None else T_world_base
+        self.map = SceneMap.of(scene, self.T_world_base)
+        self.segmenter: Segmenter = segmenter if segmenter is not None else SimSegmenter()
+        self.config = config or PerceptionConfig()
+        self.embodiment = Embodiment.of(robot, self.T_world_base)
+        self.tracker = Tracker(self.config.max_hidden_s)
+        self._shapes: dict[str, NodeShape] = {}
+        self.timings_ms: dict[str, float] = {}
+
+    def reset(self) -> None:
+        """Forget all tracks (a new episode)."""
+        self.tracker.reset()
+        self._shapes.clear()
+
+    # ------------------------------------------------------------------ pipeline
+    def update(self, obs: Observation) -> SceneGraph:
+        """The scene graph of `obs` (see the module docstring for the stages)."""
+        clock = _Clock()
+        robot = RobotSummary.of(self.robot.name, obs.proprio)
+        reason = _input_problem(obs)
+        if reason:
+            return self._empty(obs, robot, reason, clock)
+        seg = self.segmenter.segment(obs)
+        clock.lap("segment")
+        if not seg.segments or (not seg.masks and seg.points is None):
+            return self._empty(obs, robot, seg.reason or "the segmenter found nothing", clock)
+        seen, cams = self._lift_and_box(obs, seg, clock)
+        if not seen:
+            return self._empty(obs, robot, "no object pixels with depth in any camera", clock)
+        ids = self.tracker.assign(
+            obs.time_s,
+            [Detection(s.name, s.label, s.shape.box.center_m) for s in seen],
+        )
+        nodes = [self._node(s, i, obs, cams) for s, i in zip(seen, ids, strict=True)]
+        for node, s in zip(nodes, seen, strict=True):
+            self._shapes[node.id] = NodeShape(
+                node.id, s.shape.box, s.shape.parts, s.shape.single, s.shape.subject
+            )
+        hidden = self.tracker.hidden(obs.time_s, set(ids))
+        self._shapes = {
+            k: v for k, v in self._shapes.items() if k in set(ids) | {n.id for n in hidden}
+        }
+        clock.lap("tracking")
+        shapes = [self._shapes[n.id] for n in nodes + hidden]
+        relations = infer_relations(shapes, robot)
+        for n in nodes + hidden:
+            if n.articulation is not None:
+                relations.update(Relation(subject=n.id, predicate=p) for p in n.articulation.labels)
+            if n.light is not None:
+                relations.add(Relation(subject=n.id, predicate="is_on" if n.light.on else "is_off"))
+        clock.lap("relations")
+        if self.config.grasps:
+            nodes = self._with_grasps(nodes, seen, shapes)
+        clock.lap("grasps")
+        for n in nodes:
+            self.tracker.remember(n)
+        graph = SceneGraph(
+            time_s=obs.time_s,
+            segmenter=self.segmenter.name,
+            nodes=tuple(sorted(nodes + hidden, key=lambda n: n.id)),
+            relations=sort_relations(relations),
+            robot=robot,
+        )
+        clock.lap("graph")
+        self.timings_ms = clock.laps
+        return graph
+
+    def _empty(
+        self, obs: Observation, robot: RobotSummary, reason: str, clock: _Clock
+    ) -> SceneGraph:
+        self.timings_ms = clock.laps
+        return SceneGraph(
+            time_s=obs.time_s, segmenter=self.segmenter.name, robot=robot, reason=reason
+        )
+
+    # ------------------------------------------------------------------ stages
+    def _lift_and_box(
+        self, obs: Observation, seg: Segmentation, clock: _Clock
+    ) -> tuple[list[_Seen], list[CameraFrame]]:
+        counts: dict[int, dict[int, int]] = {}
+        if seg.points is not None:
+            lifted, counts = seg.points, _counts_from_points(seg.points)
+            cam_names = list(seg.points.cameras)
+        else:
+            cam_names = list(seg.masks)
+            n_keys = max(seg.segments) + 1 if seg.segments else 0
+            for ci, name in enumerate(cam_names):
+                m = seg.masks[name]
+                bc = np.bincount(m[m >= 0].ravel(), minlength=n_keys)
+                for k in np.flatnonzero(bc):
+                    counts.setdefault(int(k), {})[ci] = int(bc[k])
+            # fixtures without joints or lights need only their pixel count, not points
+            wanted = np.zeros(max(n_keys, 1), dtype=bool)
+            for key, info in seg.segments.items():
+                mo = self.map.objects.get(info.object_name or "")
+                wanted[key] = mo is None or mo.free or bool(mo.articulation or mo.light)
+            frames = [obs.frames[c] for c in cam_names]
+            lifted = lift_segments(frames, [seg.masks[c] for c in cam_names], wanted)
+        groups = group_by_key(lifted.key)
+        clock.lap("lift")
+        cams = [obs.frames[c] for c in cam_names]
+        cam_pos = np.array([f.T_world_camera[:3, 3] for f in cams]).reshape(-1, 3)
+        seen: list[_Seen] = []
+        t_art = 0.0
+        for key in sorted(seg.segments):
+            info, per_cam, idx = seg.segments[key], counts.get(key, {}), groups.get(key)
+            n = len(idx) if idx is not None else sum(per_cam.values())
+            if n < self.config.min_points:
+                continue
+            mo = self.map.objects.get(info.object_name or "")
+            if mo is not None and not mo.free:
+                t0 = time.perf_counter()
+                seen.append(self._fixture(mo, lifted, idx, cam_pos, n, per_cam))
+                t_art += time.perf_counter() - t0
+            elif idx is not None:
+                view = view_direction_xy(lifted.p_world_m[idx], lifted, idx, cams)
+                seen.append(self._movable(info, mo, lifted.p_world_m[idx], view, n, per_cam))
+        clock.add("articulation", t_art)
+        clock.lap("boxes", minus=t_art)
+        return seen, cams
+
+    def _movable(
+        self,
+        info: SegmentInfo,
+        mo: MapObject | None,
+        pts: np.ndarray,
+        view_xy: np.ndarray,
+        n: int,
+        per_cam: dict[int, int],
+    ) -> _Seen:
+        """A free object (its known shape posed on its points) or an anonymous cluster."""
+        if mo is not None:  # named objects: drop stray pixels; clusters are clean already
+            pts = pts[inlier_mask(pts)]
+        box = None
+        if mo is not None and self.config.object_models:
+            box = fit_model_box(pts, mo.model_extents_m, view_xy)
+        source: NodeSource = "observed" if box is None else "model"
+        box = box if box is not None else fit_yaw_box(pts, trim=OBSERVED_TRIM)
+        shape = NodeShape("", box, box.aabb()[None], True, mo.subject if mo else True)
+        if info.support:  # a plane, not a container: its solid part is its top slab
+            slab = pts[pts[:, 2] >= box.top_m - SUPPORT_SLAB_M]
+            top = fit_yaw_box(slab, box.yaw_rad, OBSERVED_TRIM).aabb()[None]
+            shape = NodeShape("", box, top, False, True)
+        if mo is not None:
+            label, caption = mo.label, mo.caption(box.extents_m)
+        else:
+            label, caption = info.label, caption_words(info.label, "", box.extents_m)
+        return _Seen(
+            info.object_name,
+            label,
+            caption,
+            shape,
+            source,
+            n,
+            per_cam,
+            top_open=top_is_open(pts, box),
+            support=info.support,
+        )
+
+    def _fixture(
+        self,
+        mo: MapObject,
+        lifted: LiftedPoints,
+        idx: np.ndarray | None,
+        cam_pos: np.ndarray,
+        n: int,
+        per_cam: dict[int, int],
+    ) -> _Seen:
+        """A fixture of the map, at its estimated articulation, with its light state."""
+        box, parts = mo.rest_box, mo.rest_parts
+        state = light = None
+        if mo.articulation is not None and idx is not None:
+            pts = lifted.p_world_m[idx]
+            state = estimate_articulation(mo.articulation, pts, cam_pos[lifted.camera[idx]])
+            if state is not None:
+                box, parts = mo.geometry_at(mo.articulation.T_world_part(state.value))
+        if mo.light is not None and idx is not None:
+            light = estimate_light(mo.light, lifted.rgb[idx])
+        shape = NodeShape("", box, parts, False, mo.subject)
+        return _Seen(
+            mo.name,
+            mo.label,
+            mo.caption(box.extents_m),
+            shape,
+            "map",
+            n,
+            per_cam,
+            articulation=state,
+            light=light,
+        )
+
+    def _node(
+        self, s: _Seen, node_id: str, obs: Observation, cams: list[CameraFrame]
+    ) -> ObjectNode:
+        b = s.shape.box
+        return ObjectNode(
+            id=node_id,
+            label=s.label,
+            caption=s.caption,
+            centroid_m=_vec(b.center_m),
+            extents_m=_vec(b.extents_m),
+            yaw_rad=b.yaw_rad,
+            point_count=s.count,
+            visible_fraction=visible_fraction(b, cams, s.per_camera),
+            last_seen_s=obs.time_s,
+            source=s.source,
+            articulation=s.articulation,
+            light=s.light,
+        )
+
+    def _with_grasps(
+        self, nodes: list[ObjectNode], seen: list[_Seen], shapes: list[NodeShape]
+    ) -> list[ObjectNode]:
+        out = []
+        parts = [sh.parts for sh in shapes]
+        owner = np.concatenate([np.full(len(p), i) for i, p in enumerate(parts)])
+        all_parts = np.concatenate(parts)
+        index = {sh.id: i for i, sh in enumerate(shapes)}
+        for node, s in zip(nodes, seen, strict=True):
+            mo = self.map.objects.get(s.name or "")
+            if (mo is not None and mo.light is not None) or s.support:  # lamps, tables
+                out.append(node)
+                continue
+            obstacles = all_parts[owner != index[node.id]]
+            grasps = grasp_candidates(s.shape.box, obstacles, self.embodiment, s.top_open)
+            out.append(node.model_copy(update={"grasps": grasps}) if grasps else node)
+        return out
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.laps: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, stage: str, minus: float = 0.0) -> None:
+        now = time.perf_counter()
+        self.laps[stage] = self.laps.get(stage, 0.0) + 1000 * (now - self._t - minus)
+        self._t = now
+
+    def add(self, stage: str, seconds: float) -> None:
+        self.laps[stage] = self.laps.get(stage, 0.0) + 1000 * seconds
+
+
+def _input_problem(obs: Observation) -> str:
+    if not obs.frames:
+        return "no camera frames in the observation"
+    if not any(f.depth_m.size for f in obs.frames.values()):
+        return "no depth images in the observation"
+    if not any(np.isfinite(f.depth_m).any() for f in obs.frames.values() if f.depth_m.size):
+        return "no valid depth in any camera (all NaN)"
+    return ""
+
+
+def _counts_from_points(points: LiftedPoints) -> dict[int, dict[int, int]]:
+    counts: dict[int, dict[int, int]] = {}
+    if len(points) == 0:
+        return counts
+    n_cam = max(len(points.cameras), 1)
+    bc = np.bincount(points.key * n_cam + points.camera)
+    for flat in np.flatnonzero(bc):
+        counts.setdefault(int(flat // n_cam), {})[int(flat % n_cam)] = int(bc[flat])
+    return counts
+
+
+def _vec(v: np.ndarray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))

@@ -1,0 +1,101 @@
+"""How well an object is seen: silhouette coverage, viewing direction, an open top.
+
+`visible_fraction` compares an object's pixel count in a camera with the area of its box's
+silhouette there (clipped to the image); `view_direction_xy` is where the cameras look from;
+`top_is_open` tells a hollow top (a cup) from a solid one (a cube) by its top-slab points.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from mars_skills.observation import CameraFrame
+from mars_skills.scene.boxes import YawBox, clip_convex, polygon_area
+from mars_skills.scene.lifting import LiftedPoints
+
+TOP_SLAB_M = 0.01
+CELL_M = 0.01
+OPEN_FILL = 0.5
+
+
+# the six faces of `YawBox.corners()` (bottom 0-3, top 4-7), each counter-clockwise seen from
+# outside the box
+_FACES = np.array(
+    [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]
+)
+
+
+def silhouette_px(box: YawBox, frame: CameraFrame) -> float:
+    """Area (pixels) of the box's projection in `frame`, clipped to the image; 0 when any
+    corner is behind the camera. Inside the image it is the summed area of the faces turned
+    to the camera (they tile a convex silhouette), else the clipped hull of the corners."""
+    T = frame.T_world_camera
+    p = (box.corners() - T[:3, 3]) @ T[:3, :3]
+    if np.any(p[:, 2] <= 1e-3):
+        return 0.0
+    K = frame.K
+    u = K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2]
+    v = K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]
+    h, w = frame.depth_m.shape[:2]
+    if u.min() >= 0 and v.min() >= 0 and u.max() <= w and v.max() <= h:
+        fu, fv = u[_FACES], v[_FACES]
+        signed = 0.5 * (fu * np.roll(fv, -1, axis=1) - fv * np.roll(fu, -1, axis=1)).sum(axis=1)
+        # image v points down, so faces turned to the camera have negative signed area here
+        return float(np.maximum(-signed, 0.0).sum())
+    uv = np.c_[u, v]
+    try:
+        hull = uv[ConvexHull(uv).vertices]
+    except QhullError:
+        return 0.0
+    image = np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]])
+    return polygon_area(clip_convex(hull, image))
+
+
+def visible_fraction(
+    box: YawBox, frames: Sequence[CameraFrame], pixels_per_camera: dict[int, int]
+) -> float:
+    """Best share (0 … 1) over cameras of the box silhouette covered by the object's pixels."""
+    best = 0.0
+    for ci, n in pixels_per_camera.items():
+        area = silhouette_px(box, frames[ci])
+        if area > 0:
+            best = max(best, min(1.0, n / area))
+    return round(best, 3)
+
+
+def view_direction_xy(
+    points_m: np.ndarray,
+    lifted: LiftedPoints,
+    idx: np.ndarray | None,
+    frames: Sequence[CameraFrame],
+) -> np.ndarray:
+    """(2,) mean horizontal unit direction camera → object, weighted by each camera's points."""
+    if idx is None or len(points_m) == 0:
+        return np.zeros(2)
+    centre = points_m.mean(axis=0)
+    cams, n = np.unique(lifted.camera[idx], return_counts=True)
+    total = np.zeros(2)
+    for c, k in zip(cams, n, strict=True):
+        d = centre[:2] - frames[int(c)].T_world_camera[:2, 3]
+        norm = np.linalg.norm(d)
+        if norm > 1e-6:
+            total += k * d / norm
+    return total / max(float(n.sum()), 1.0)
+
+
+def top_is_open(points_m: np.ndarray, box: YawBox) -> bool:
+    """True when under half of the top's interior 1 cm cells (1 cm in from the edges) hold a
+    point within 1 cm of the top: a hollow object seen from above. False if too small."""
+    nx, ny = (int(e // CELL_M) - 2 for e in box.extents_m[:2])
+    if nx < 1 or ny < 1:
+        return False
+    top = points_m[points_m[:, 2] >= box.top_m - TOP_SLAB_M]
+    q = (top - box.center_m) @ box.R_world_box
+    i = np.floor((q[:, 0] + box.extents_m[0] / 2) / CELL_M).astype(int) - 1
+    j = np.floor((q[:, 1] + box.extents_m[1] / 2) / CELL_M).astype(int) - 1
+    ok = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+    filled = len(np.unique(i[ok] * ny + j[ok]))
+    return filled < OPEN_FILL * nx * ny

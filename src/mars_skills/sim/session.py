@@ -1,0 +1,156 @@
+"""A simulated robot with its senses: world, cameras, perception and the skill executor.
+
+This is what the MARS loop and `mars skill run` drive. The executor and the termination check
+see only the perceived scene graph (`graph="perception"`, the default); `graph="truth"` builds
+it from simulator ground truth instead, for debugging perception — never for reported figures.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from mars_skills.control.executor import Executor, ExecutorConfig
+from mars_skills.control.report import ExecutionReport
+from mars_skills.control.scene_view import SceneView, view_of
+from mars_skills.errors import MarsError, UnknownNameError
+from mars_skills.observation import Observation
+from mars_skills.robots import RobotSpec
+from mars_skills.scene.graph import SceneGraph
+from mars_skills.scene.perception import Perception
+from mars_skills.scene.segmenters import make_segmenter
+from mars_skills.scene.truth import truth_of_world
+from mars_skills.sim.render import WRIST, Cameras
+from mars_skills.sim.scene_spec import SceneSpec
+from mars_skills.sim.world import World
+from mars_skills.skill import Plan, Skill
+from mars_skills.types import VacuumMode
+
+GraphSource = Literal["perception", "truth"]
+SegmenterName = Literal["sim", "geometric"]
+
+
+class SimSession:
+    """One scene with one arm. `reset(seed)`, then `run(skill_or_plan)`; `graph()` perceives."""
+
+    def __init__(
+        self,
+        scene: str | Path | SceneSpec,
+        robot: str | RobotSpec | None = None,
+        *,
+        vacuum_mode: VacuumMode = "adhesion",
+        graph: GraphSource = "perception",
+        segmenter: SegmenterName = "sim",
+        cameras: tuple[str, ...] | None = None,
+        executor: ExecutorConfig | None = None,
+    ) -> None:
+        self.world = World(scene, robot=robot, vacuum_mode=vacuum_mode)
+        self.cameras = Cameras(self.world)
+        static = [c for c in self.cameras.names if c != WRIST]
+        self.camera_names = tuple(cameras) if cameras is not None else tuple(static[:2])
+        for c in self.camera_names:
+            if c not in self.cameras.names:
+                raise UnknownNameError("camera", c, self.cameras.names)
+        seg = (
+            make_segmenter("sim")
+            if segmenter == "sim"
+            else make_segmenter(
+                segmenter, robot=self.world.robot, T_world_base=self.world.T_world_base
+            )
+        )
+        self.perception = Perception(
+            self.world.scene, self.world.robot, self.world.T_world_base, seg
+        )
+        self.graph_source: GraphSource = graph
+        self.executor = Executor(self.world, self.view, executor)
+        self.frame_hook: Callable[[], None] | None = None
+
+    @property
+    def scene(self) -> SceneSpec:
+        return self.world.scene
+
+    @property
+    def robot(self) -> RobotSpec:
+        return self.world.robot
+
+    def reset(self, seed: int) -> None:
+        self.world.reset(seed)
+        self.perception.reset()
+
+    def observe(self, cameras: tuple[str, ...] | None = None) -> Observation:
+        """RGB-D (+ segmentation in simulation) of the session's cameras and proprioception."""
+        return self.cameras.observe(cameras or self.camera_names)
+
+    def graph(self) -> SceneGraph:
+        """The scene graph now: perceived (default) or from ground truth (debugging only)."""
+        if self.graph_source == "truth":
+            return truth_of_world(self.world)
+        return self.perception.update(self.observe())
+
+    def view(self) -> SceneView:
+        return view_of(self.graph())
+
+    def run(self, doc: Skill | Plan) -> list[ExecutionReport]:
+        """Execute a skill, or a plan's skills in order until one does not succeed."""
+        steps = doc.steps if isinstance(doc, Plan) else (doc,)
+        reports: list[ExecutionReport] = []
+        for skill in steps:
+            report = self.executor.run(skill, on_tick=self.frame_hook)
+            reports.append(report)
+            if not step_succeeded(skill, report):
+                break
+        return reports
+
+    def close(self) -> None:
+        self.cameras.close()
+
+
+def step_succeeded(skill: Skill, report: ExecutionReport) -> bool:
+    """As the executor sees it: the rule held, or the motion completed and there was no rule."""
+    has_rule = bool(skill.termination.required or skill.termination.forbidden)
+    return report.status == "terminated" or (report.status == "completed" and not has_rule)
+
+
+class FrameRecorder:
+    """Collects RGB frames of one camera at `fps` (sim time) for a video of an execution."""
+
+    def __init__(self, session: SimSession, camera: str, fps: float = 10.0) -> None:
+        if camera not in session.cameras.names:
+            raise UnknownNameError("camera", camera, session.cameras.names)
+        self.session, self.camera, self.period_s = session, camera, 1.0 / fps
+        self.frames: list[np.ndarray] = []
+        self._next = -1.0
+
+    def __call__(self) -> None:
+        t = self.session.world.time_s
+        if t >= self._next:
+            self._next = t + self.period_s
+            self.frames.append(self.session.cameras.render(self.camera, ("rgb",)).rgb)
+
+    def save(self, path: Path, fps: float = 10.0) -> Path:
+        """Write .gif (Pillow) or .mp4 (needs the optional `video` extra: imageio-ffmpeg)."""
+        if not self.frames:
+            raise MarsError("no frames were recorded")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.suffix == ".gif":
+            from PIL import Image
+
+            imgs = [Image.fromarray(f) for f in self.frames]
+            imgs[0].save(
+                path, save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0
+            )
+            return path
+        if path.suffix == ".mp4":
+            try:
+                import imageio.v2 as imageio
+            except ImportError:
+                raise MarsError(
+                    "writing .mp4 needs imageio-ffmpeg: pip install "
+                    "'mars-skills[video]' (or write a .gif)"
+                ) from None
+            imageio.mimwrite(path, self.frames, fps=fps)
+            return path
+        raise MarsError(f"unknown video format {path.suffix!r}; valid: .gif, .mp4")
