@@ -15,6 +15,7 @@ from mars_skills.scene.metrics import score, summarize
 from mars_skills.scene.perception import PerceptionConfig
 from mars_skills.scene.truth import truth_of_world
 from mars_skills.sim.render import Cameras
+from mars_skills.sim.scene_spec import ObjectSpec
 from mars_skills.sim.world import World
 
 STATIC = ("front", "side", "top")
@@ -90,9 +91,14 @@ def reordered(world: World, obs: Observation) -> tuple[World, Observation]:
     objs = list(world.scene.objects)
     roots = [o for o in objs if o.parent is None][::-1]
     order = []
+
+    def visit(node: ObjectSpec) -> None:  # parents before children, at any depth
+        order.append(node)
+        for child in [o for o in objs if o.parent == node.name][::-1]:
+            visit(child)
+
     for r in roots:
-        order.append(r)
-        order += [o for o in objs if o.parent == r.name]
+        visit(r)
     spec = world.scene.model_copy(update={"objects": tuple(order)})
     new_id = {o.name: i for i, o in enumerate(order)}
     new_id["robot"] = len(order)

@@ -185,7 +185,9 @@ def test_calvin_moving_parts_clear_the_desk_over_their_whole_travel(make_world):
     """A child of the static desk does collide with it in MuJoCo: keep millimetres of gap."""
     w: World = make_world("calvin", "ur10")
     w.reset(0)
-    static = [o.name for o in w.scene.objects if not o.free and o.joint is None]
+    static = [
+        o.name for o in w.scene.objects if not o.free and w.scene.jointed_ancestor(o.name) is None
+    ]
     for name in w.articulation_names():
         lo, hi = w.model.jnt_range[w._joint[name]]
         for value in np.linspace(lo, hi, 12):

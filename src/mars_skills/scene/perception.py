@@ -208,9 +208,24 @@ class Perception:
             elif idx is not None:
                 view = view_direction_xy(lifted.p_world_m[idx], lifted, idx, cams)
                 seen.append(self._movable(info, mo, lifted.p_world_m[idx], view, n, per_cam))
+        self._carry(seen)
         clock.add("articulation", t_art)
         clock.lap("boxes", minus=t_art)
         return seen, cams
+
+    def _carry(self, seen: list[_Seen]) -> None:
+        """Parts without a joint of their own (a drawer's handle) move with their jointed
+        ancestor: pose them at the ancestor's estimated displacement."""
+        values = {s.name: s.articulation.value for s in seen if s.articulation is not None}
+        for s in seen:
+            mo = self.map.objects.get(s.name or "")
+            if mo is None or mo.free or mo.carrier not in values:
+                continue
+            carrier = self.map.objects[mo.carrier].articulation  # type: ignore[index]
+            if carrier is None:
+                continue
+            box, parts = mo.geometry_carried(carrier, values[mo.carrier])
+            s.shape = NodeShape("", box, parts, False, mo.subject)
 
     def _movable(
         self,

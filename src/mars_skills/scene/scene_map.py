@@ -50,6 +50,13 @@ class MapObject:
     rest_parts: np.ndarray
     articulation: ArticulatedPart | None
     light: LightModel | None
+    T_rest: np.ndarray  # (4, 4) pose with every joint on its chain at 0
+    carrier: str | None = None  # the jointed ancestor it moves with (a drawer's handle)
+
+    def geometry_carried(self, carrier: ArticulatedPart, value: float) -> tuple[YawBox, np.ndarray]:
+        """Geometry when the jointed ancestor `carrier` is displaced by `value` (m or rad)."""
+        T = carrier.T_world_part(value) @ np.linalg.inv(carrier.T_world_rest) @ self.T_rest
+        return self.geometry_at(T)
 
     def geometry_at(self, T_world_object: np.ndarray) -> tuple[YawBox, np.ndarray]:
         """(box, parts (P, 2, 3)) of the object at world pose `T_world_object` (4, 4)."""
@@ -102,5 +109,7 @@ class SceneMap:
                 rest_parts=shapes.aabbs(T_rest),
                 articulation=arts.get(o.name),
                 light=lights.get(o.name),
+                T_rest=T_rest,
+                carrier=None if o.joint else scene.jointed_ancestor(o.name),
             )
         return cls(objects, T_world_base)
