@@ -31,19 +31,24 @@ class Case:
 
 
 def load_cases(folder: Path) -> list[Case]:
-    path = folder / "benchmark.json"
-    try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-        return [
-            Case(c["task"], c["scene"], c["document"], tuple(c["robots"])) for c in raw["cases"]
-        ]
-    except FileNotFoundError:
+    """Cases from every `benchmark.json` in `folder` and its subfolders; document paths are
+    relative to the benchmark file that names them."""
+    files = sorted(folder.glob("**/benchmark.json"))
+    if not files:
         raise MarsError(
-            f"{path}: no benchmark file; pass --skills with the folder of the "
-            "reference skills (examples/skills in the repository)"
-        ) from None
-    except (json.JSONDecodeError, KeyError, TypeError) as e:
-        raise MarsError(f"{path}: not a benchmark file ({e})") from None
+            f"{folder}: no benchmark.json here or below; pass --skills with the "
+            "folder of the reference skills (examples/skills in the repository)"
+        )
+    cases = []
+    for path in files:
+        try:
+            raw = json.loads(path.read_text(encoding="utf-8"))
+            for c in raw["cases"]:
+                doc = str((path.parent / c["document"]).relative_to(folder))
+                cases.append(Case(c["task"], c["scene"], doc, tuple(c["robots"])))
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+            raise MarsError(f"{path}: not a benchmark file ({e})") from None
+    return cases
 
 
 def run_trial(folder: str, case: Case, robot: str, seed: int) -> dict[str, Any]:
