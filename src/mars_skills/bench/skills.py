@@ -13,7 +13,7 @@ import json
 import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,10 +24,16 @@ REST_S = 0.5
 
 @dataclass(frozen=True)
 class Case:
+    """One benchmark case. `initial`: state set after the reset, before the start snapshot —
+    {"articulations": {name: value}, "indicators": {name: bool}}; `setup`: a document run
+    before the start snapshot (e.g. a pick before a place), not scored itself."""
+
     task: str
     scene: str
     document: str
     robots: tuple[str, ...]
+    initial: dict[str, dict[str, Any]] = field(default_factory=dict)
+    setup: str | None = None
 
 
 def load_cases(folder: Path) -> list[Case]:
@@ -45,7 +51,16 @@ def load_cases(folder: Path) -> list[Case]:
             raw = json.loads(path.read_text(encoding="utf-8"))
             for c in raw["cases"]:
                 doc = str((path.parent / c["document"]).relative_to(folder))
-                cases.append(Case(c["task"], c["scene"], doc, tuple(c["robots"])))
+                setup = c.get("setup")
+                if setup is not None:
+                    setup = str((path.parent / setup).relative_to(folder))
+                initial = c.get("initial", {})
+                unknown = set(initial) - {"articulations", "indicators"}
+                if unknown:
+                    raise ValueError(
+                        f"unknown initial keys {sorted(unknown)}; valid: articulations, indicators"
+                    )
+                cases.append(Case(c["task"], c["scene"], doc, tuple(c["robots"]), initial, setup))
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
             raise MarsError(f"{path}: not a benchmark file ({e})") from None
     return cases
@@ -53,15 +68,31 @@ def load_cases(folder: Path) -> list[Case]:
 
 def run_trial(folder: str, case: Case, robot: str, seed: int) -> dict[str, Any]:
     """One seeded trial in a fresh session (runs in a worker process)."""
-    from mars_skills.sim.session import SimSession
+    from mars_skills.sim.session import SimSession, step_succeeded
     from mars_skills.sim.tasks import get_task
-    from mars_skills.skill import load_document
+    from mars_skills.skill import Plan, load_document
 
     doc = load_document(Path(folder) / case.document)
     session = SimSession(case.scene, robot=robot)
     try:
         task = get_task(session.scene.name, case.task)
         session.reset(seed)
+        for name, value in case.initial.get("articulations", {}).items():
+            session.world.set_articulation(name, float(value))
+        for name, on in case.initial.get("indicators", {}).items():
+            session.world.set_indicator(name, bool(on))
+        session.world.step(round(REST_S / session.world.timestep_s))
+        setup_ok = True
+        if case.setup is not None:
+            setup_doc = load_document(Path(folder) / case.setup)
+            setup_ok = all(
+                step_succeeded(s, r)
+                for s, r in zip(
+                    setup_doc.steps if isinstance(setup_doc, Plan) else (setup_doc,),
+                    session.run(setup_doc),
+                    strict=False,
+                )
+            )
         start = session.world.snapshot()
         wall0 = time.perf_counter()
         reports = session.run(doc)
@@ -72,8 +103,10 @@ def run_trial(folder: str, case: Case, robot: str, seed: int) -> dict[str, Any]:
         return {
             "task": case.task,
             "robot": robot,
+            "document": case.document,
             "seed": seed,
-            "success": ok,
+            "success": ok and setup_ok,
+            "setup_ok": setup_ok,
             "statuses": [r.status for r in reports],
             "sim_s": sim_s,
             "wall_s": wall,
@@ -107,7 +140,9 @@ def run(
     summary = []
     for c in cases:
         for r in c.robots:
-            mine = [x for x in rows if x["task"] == c.task and x["robot"] == r]
+            mine = [
+                x for x in rows if (x["task"], x["robot"], x["document"]) == (c.task, r, c.document)
+            ]
             if not mine:
                 continue
             sim = sum(x["sim_s"] for x in mine)
@@ -118,6 +153,7 @@ def run(
                     "robot": r,
                     "document": c.document,
                     "trials": len(mine),
+                    "setup_failures": sum(not x["setup_ok"] for x in mine),
                     "success_rate": sum(x["success"] for x in mine) / len(mine),
                     "median_sim_s": statistics.median(x["sim_s"] for x in mine),
                     "real_time_factor": sim / wall if wall > 0 else None,
