@@ -10,6 +10,8 @@ import typer
 
 from mars_skills.cli.common import bench_app
 from mars_skills.cli.graph import graph
+from mars_skills.cli.memory import memory_app
+from mars_skills.cli.run import report, run
 from mars_skills.cli.sim import sim_app, tasks
 from mars_skills.cli.skill import skill_app
 
@@ -20,8 +22,11 @@ app = typer.Typer(
 )
 app.add_typer(sim_app, name="sim")
 app.add_typer(skill_app, name="skill")
+app.add_typer(memory_app, name="memory")
 app.add_typer(bench_app, name="bench")
 app.command("tasks")(tasks)
 app.command("graph")(graph)
+app.command("run")(run)
+app.command("report")(report)
 
 __all__ = ["app"]

@@ -206,6 +206,24 @@ class Executor:
             termination_violated=out.violated,
         )
 
+    def home(self, speed_rad_s: float = 0.6, timeout_s: float = 10.0) -> bool:
+        """Move the arm back to its home posture along a straight joint-space path (what an
+        operator does after a stop); True once there. The runtime monitor still watches."""
+        w = self.world
+        q0 = w.joint_positions()
+        q1 = np.asarray(w.robot.q_home_rad, float)
+        duration = max(float(np.max(np.abs(q1 - q0))) / speed_rad_s, self.config.control_dt_s)
+        t0 = w.time_s
+        while w.time_s - t0 < min(duration, timeout_s):
+            s = min(1.0, (w.time_s - t0 + self.config.control_dt_s) / duration)
+            q_now = w.joint_positions()
+            target = q0 + s * (q1 - q0)
+            w.hold_joints(q_now, (target - q_now) / self.config.control_dt_s)
+            w.step(self._n_phys)
+        w.hold_joints(q1)
+        w.step(round(0.3 / w.timestep_s))
+        return bool(np.max(np.abs(w.joint_positions() - q1)) < 0.05)
+
     def _view(self) -> SceneView:
         """The perceived scene now; perceived once per instant of sim time."""
         t = self.world.time_s

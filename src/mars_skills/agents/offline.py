@@ -1,0 +1,332 @@
+"""The offline agents: a rule-based planner and a monitor that searches the skill space.
+
+They are not language models. The planner grounds the instruction in the scene graph
+(`intent.py`), prefers a retrieved skill for the current step, else a template
+(`templates.py`), and follows the monitor's refined skill after a failure. The monitor judges
+success only from the perceived graph and the execution report (`goals.py`), names what went
+wrong, and proposes the next variant from a seeded, ordered search over the skill's grasp
+candidate, grasp depth, approach, motion distance and speed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import random
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mars_skills.agents.goals import goal_reached, step_kind, step_succeeded
+from mars_skills.agents.intent import GroundingError, Intent, ground
+from mars_skills.agents.protocol import MonitorContext, PlannerContext, Stop, Verdict
+from mars_skills.agents.templates import first_skill
+from mars_skills.scene.graph import SceneGraph
+from mars_skills.scene.relation import Relation
+from mars_skills.skill import Skill
+
+MAX_FAILURES_PER_STEP = 6
+RESET_AFTER = 4  # consecutive failures after which the monitor asks for a reset
+
+
+def _retarget(skill: Skill, intent: Intent, robot: str) -> Skill:
+    """A remembered skill applied to this instruction's objects (the transfer step)."""
+    old = skill.target_object
+    doc = skill.model_dump(mode="json")
+    doc["target_object"] = intent.target
+    if old != intent.target:
+        doc["name"] = f"{skill.name}__on_{intent.target}"
+        doc["provenance"]["parent"] = skill.name
+    for w in doc["controller"]["inputs"]["waypoints"]:
+        if w.get("object") == old:
+            w["object"] = intent.target
+        elif w.get("object") and intent.destination and step_kind(skill) == "place":
+            w["object"] = intent.destination
+    for key in ("preconditions",):
+        doc[key] = [r for r in doc[key] if r.get("object") in (None, intent.target)]
+    rule = doc["termination"]
+    for part in ("required", "forbidden"):
+        for r in rule.get(part, []):
+            if r.get("subject") == old:
+                r["subject"] = intent.target
+            if r.get("object") == old:
+                r["object"] = intent.target
+    doc["provenance"]["embodiment"] = robot
+    return Skill.model_validate(doc)
+
+
+class OfflinePlanner:
+    """Rule-based planning agent (see the module docstring)."""
+
+    def __init__(self, min_retrieval_score: float = 0.35) -> None:
+        self.min_retrieval_score = min_retrieval_score
+
+    def propose(self, ctx: PlannerContext) -> Skill | Stop:
+        graph0 = ctx.first_graph or ctx.graph
+        try:
+            intent = ground(ctx.instruction, graph0)
+        except GroundingError as e:
+            return Stop(reason=str(e), failed=True)
+        if goal_reached(intent, ctx.graph, graph0):
+            return Stop(reason="the scene graph shows the instruction is done")
+        last = ctx.history[-1] if ctx.history else None
+        holding = next(
+            (
+                r.object
+                for r in ctx.graph.relations
+                if r.subject == "robot" and r.predicate == "gripping"
+            ),
+            None,
+        )
+        picked = next(
+            (
+                h.skill
+                for h in reversed(ctx.history)
+                if h.outcome == "success" and step_kind(h.skill) == "pick"
+            ),
+            None,
+        )
+        grasp = None if picked is None else picked.grasp_pose.model_dump(mode="json")
+        want = first_skill(intent, ctx.graph, ctx.robot, holding, grasp)
+        kind = step_kind(want)
+        fails = 0
+        for h in reversed(ctx.history):
+            if h.outcome == "success" or step_kind(h.skill) != kind:
+                break
+            fails += 1
+        if fails >= MAX_FAILURES_PER_STEP:
+            return Stop(reason=f"{fails} attempts at the {kind} step failed", failed=True)
+        if (
+            last is not None
+            and last.outcome == "failure"
+            and last.refined is not None
+            and step_kind(last.refined) == kind
+        ):
+            return last.refined
+        tried = {h.skill.name for h in ctx.history if h.outcome == "failure"}
+        for r in ctx.retrieved:
+            if r.score < self.min_retrieval_score or step_kind(r.skill) != kind:
+                continue
+            skill = _retarget(r.skill, intent, ctx.robot)
+            if kind == "place" and grasp is not None:  # carry it the way it was picked
+                skill = skill.model_copy(update={"grasp_pose": picked.grasp_pose})  # type: ignore[union-attr]
+            if skill.name not in tried:
+                return skill
+        return want
+
+
+@dataclass
+class OfflineMonitor:
+    """Rule-based monitoring agent with a seeded skill-space search."""
+
+    seed: int = 0
+    rng: random.Random = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.rng = random.Random(self.seed)
+
+    def evaluate(self, ctx: MonitorContext) -> Verdict:
+        try:
+            intent = ground(ctx.instruction, ctx.graph_before)
+        except GroundingError:
+            intent = None
+        skill, rep = ctx.skill, ctx.report
+        ok, seen = step_succeeded(skill, ctx.graph_before, ctx.graph_after, intent)
+        if rep.status in ("refused", "precondition_failed", "controller_error", "safety_stop"):
+            ok = False
+        done = intent is not None and goal_reached(intent, ctx.graph_after, ctx.graph_before)
+        if ok:
+            return Verdict(
+                outcome="success",
+                feedback=f"{skill.name}: {seen}.",
+                remember=True,
+                task_complete=done,
+            )
+        why = self._diagnose(ctx, seen)
+        refined = self._refine(ctx, why)
+        fails = 1 + sum(1 for h in reversed(ctx.history) if h.outcome == "failure")
+        ruined = self._ruined(ctx)
+        return Verdict(
+            outcome="failure", feedback=why, refined=refined, reset=ruined or fails >= RESET_AFTER
+        )
+
+    # ------------------------------------------------------------------ diagnosis
+    def _diagnose(self, ctx: MonitorContext, seen: str) -> str:
+        rep, tel, t = ctx.report, ctx.report.telemetry, ctx.skill.target_object
+        if rep.status in ("refused", "precondition_failed"):
+            return f"not executed ({rep.status}): {rep.reason}"
+        if rep.status == "safety_stop":
+            return f"safety stop: {rep.reason}; the approach collides or pushes too hard"
+        if rep.status == "controller_error":
+            return f"the controller failed: {rep.reason}"
+        parts = [seen]
+        if tel is not None:
+            if rep.status == "timeout":
+                parts.append(
+                    f"blocked: waypoint {tel.waypoints_reached + 1} of "
+                    f"{tel.waypoints_total} was never reached"
+                )
+            closes = [e for e in tel.gripper_events if e.closed]
+            if step_kind(ctx.skill) == "pick" and not closes:
+                parts.append("no contact: the gripper never came near the grasp point")
+            elif step_kind(ctx.skill) == "pick" and not tel.gripper_holding_at_end:
+                parts.append("slipped or no seal: the gripper closed but holds nothing")
+            if (
+                tel.target_displacement_m is not None
+                and tel.target_displacement_m < 0.01
+                and step_kind(ctx.skill) == "act"
+            ):
+                parts.append(f"the {t} did not move: not far enough or wrong direction")
+        return "; ".join(parts)
+
+    def _ruined(self, ctx: MonitorContext) -> bool:
+        """The scene hinders learning: the target is gone, or fell off its support."""
+        t = ctx.skill.target_object
+        node = ctx.graph_after.node(t)
+        if node is None:
+            return True
+        before = ctx.graph_before.node(t)
+        if before is not None:
+            moved = float(np.linalg.norm(np.subtract(node.centroid_m, before.centroid_m)))
+            tipped = abs(node.extents_m[2] - before.extents_m[2]) > 0.25 * before.extents_m[2]
+            if step_kind(ctx.skill) == "pick" and (tipped or moved > 0.05):
+                return True  # knocked over or away: start this trial's scene again
+        held = ctx.graph_after.holds(Relation(subject="robot", predicate="gripping", object=t))
+        was_resting = any(
+            r.subject == t and r.predicate in ("on_top_of", "inside")
+            for r in ctx.graph_before.relations
+        )
+        rests = any(
+            r.subject == t and r.predicate in ("on_top_of", "inside")
+            for r in ctx.graph_after.relations
+        )
+        return was_resting and not rests and not held
+
+    # ------------------------------------------------------------------ search
+    def _refine(self, ctx: MonitorContext, why: str) -> Skill | None:
+        """The next variant to try: change what the diagnosis points at, in a fixed order."""
+        skill = ctx.skill
+        if ctx.report.status in ("refused", "precondition_failed") and "gripping" in why:
+            return None  # the planner must pick the object first
+        tried = {h.skill.model_dump_json(exclude={"provenance", "name"}) for h in ctx.history} | {
+            skill.model_dump_json(exclude={"provenance", "name"})
+        }
+        for variant in self._variants(skill, ctx.graph_after, why):
+            key = variant.model_dump_json(exclude={"provenance", "name"})
+            if key not in tried:
+                return variant
+        return None
+
+    def _variants(self, skill: Skill, graph: SceneGraph, why: str) -> list[Skill]:
+        doc = skill.model_dump(mode="json")
+        node = graph.node(skill.target_object)
+        out: list[Skill] = []
+        kind = step_kind(skill)
+
+        def variant(label: str, change: dict) -> None:
+            d = {**doc, **change}
+            d["name"] = f"{skill.name.split('__')[0]}__{label}"
+            d["provenance"] = {
+                **doc["provenance"],
+                "created_by": "offline-monitor",
+                "parent": skill.name,
+            }
+            with contextlib.suppress(ValueError):  # a variant outside the schema is skipped
+                out.append(Skill.model_validate(d))
+
+        cand = doc["grasp_pose"]["candidate"]
+        open_top = node is not None and any("open top" in g.reason for g in node.grasps)
+        others = [g.name for g in (node.grasps if node else ()) if g.name != cand and g.score > 0]
+        if kind == "pick" and open_top and cand != "top" and "collides" in why:
+            depth = float(node.extents_m[2]) if node is not None else 0.08
+            variant(
+                "inside",
+                {
+                    "grasp_pose": {"candidate": "top", "offset_m": [0, 0, 0.97 * depth]},
+                    "controller": _with_approach(doc, depth + 0.08),
+                },
+            )
+        if kind == "pick" and open_top and cand == "top":
+            depth = float(node.extents_m[2]) if node is not None else 0.08
+            for frac in (0.97, 0.6):
+                variant(
+                    f"inside_{frac:g}",
+                    {
+                        "grasp_pose": {"candidate": "top", "offset_m": [0, 0, frac * depth]},
+                        "controller": _with_approach(doc, depth + 0.08),
+                    },
+                )
+        if kind in ("pick", "act") and (
+            "no contact" in why or "blocked" in why or "collides" in why or "no seal" in why
+        ):
+            for name in others:
+                variant(f"grasp_{name}", {"grasp_pose": {"candidate": name, "offset_m": [0, 0, 0]}})
+            if open_top and cand != "top" and kind == "pick":
+                depth = float(node.extents_m[2]) if node is not None else 0.08
+                variant(
+                    "inside",
+                    {
+                        "grasp_pose": {"candidate": "top", "offset_m": [0, 0, 0.97 * depth]},
+                        "controller": _with_approach(doc, depth + 0.08),
+                    },
+                )
+        if kind == "pick":
+            off = list(doc["grasp_pose"]["offset_m"])
+            for dz in (0.005, 0.012, -0.004):
+                variant(
+                    f"depth_{off[2] + dz:+.3f}",
+                    {"grasp_pose": {"candidate": cand, "offset_m": [off[0], off[1], off[2] + dz]}},
+                )
+            for dy in (0.02, -0.02):
+                variant(
+                    f"height_{dy:+.2f}",
+                    {"grasp_pose": {"candidate": cand, "offset_m": [off[0], off[1] + dy, off[2]]}},
+                )
+        if kind == "act":
+            for scale in (1.5, -1.0, 2.0):
+                variant(f"reach_x{scale:g}", {"controller": _scaled_motion(doc, scale)})
+        if "collides" in why or "slipped" in why:
+            hp = dict(doc["controller"]["hyperparameters"])
+            hp["max_speed_m_s"] = round(max(0.05, 0.6 * hp.get("max_speed_m_s", 0.25)), 3)
+            variant("slower", {"controller": {**doc["controller"], "hyperparameters": hp}})
+        if kind == "place":
+            for dz in (0.03, -0.02, 0.06):
+                variant(f"drop_{dz:+.2f}", {"controller": _shift_place(doc, dz)})
+        self.rng.shuffle(out[len(out) // 2 :])  # seeded variety among the weaker options
+        return out
+
+
+def _with_approach(doc: dict, back_m: float) -> dict:
+    c = {**doc["controller"], "inputs": dict(doc["controller"]["inputs"])}
+    wps = [dict(w) for w in c["inputs"]["waypoints"]]
+    if wps and wps[0].get("reference") == "grasp":
+        wps[0]["offset_m"] = [0, 0, -back_m]
+    if len(wps) > 1 and wps[1].get("reference") == "grasp":
+        wps[1]["offset_m"] = [0, 0, 0]
+    c["inputs"]["waypoints"] = wps
+    return c
+
+
+def _scaled_motion(doc: dict, scale: float) -> dict:
+    c = {**doc["controller"], "inputs": dict(doc["controller"]["inputs"])}
+    wps = []
+    for w in c["inputs"]["waypoints"]:
+        w = dict(w)
+        if w.get("reference") == "previous" and w.get("frame") in ("articulation", "world"):
+            off = w["offset_m"]
+            if abs(off[0]) > 0.03 or abs(off[1]) > 0.03:
+                w["offset_m"] = [off[0] * scale, off[1] * scale, off[2]]
+        wps.append(w)
+    c["inputs"]["waypoints"] = wps
+    return c
+
+
+def _shift_place(doc: dict, dz: float) -> dict:
+    c = {**doc["controller"], "inputs": dict(doc["controller"]["inputs"])}
+    wps = [dict(w) for w in c["inputs"]["waypoints"]]
+    idx = [i for i, w in enumerate(wps) if w.get("reference") == "object"]
+    if idx:
+        w = wps[idx[-1]]
+        off = list(w["offset_m"])
+        w["offset_m"] = [off[0], off[1], off[2] + dz]
+    c["inputs"]["waypoints"] = wps
+    return c

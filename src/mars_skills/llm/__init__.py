@@ -1,0 +1,75 @@
+"""LLM clients: typed messages, OpenAI-compatible and Anthropic clients, record/replay."""
+
+from mars_skills.llm.anthropic import AnthropicClient
+from mars_skills.llm.factory import PROVIDERS, make_client
+from mars_skills.llm.http import Backoff, JSONTransport, redact
+from mars_skills.llm.messages import (
+    AssistantMessage,
+    Completion,
+    ImagePart,
+    Message,
+    ResponseFormat,
+    SystemMessage,
+    TextPart,
+    Usage,
+    UserMessage,
+    dump_messages,
+    load_messages,
+)
+from mars_skills.llm.openai_compat import OpenAICompatClient
+from mars_skills.llm.protocol import (
+    Budget,
+    LLMBadResponse,
+    LLMBudgetExceeded,
+    LLMClient,
+    LLMConnectionError,
+    LLMError,
+    LLMHTTPError,
+    LLMKeyMissing,
+    LLMRateLimited,
+    LLMRequestsForbidden,
+    LLMTimeout,
+    forbid_model_requests,
+    model_requests_allowed,
+)
+from mars_skills.llm.replay import RecordingClient, ReplayClient
+from mars_skills.llm.structured import JSONAttempt, complete_json, parse_json_answer
+
+__all__ = [
+    "PROVIDERS",
+    "AnthropicClient",
+    "AssistantMessage",
+    "Backoff",
+    "Budget",
+    "Completion",
+    "ImagePart",
+    "JSONAttempt",
+    "JSONTransport",
+    "LLMBadResponse",
+    "LLMBudgetExceeded",
+    "LLMClient",
+    "LLMConnectionError",
+    "LLMError",
+    "LLMHTTPError",
+    "LLMKeyMissing",
+    "LLMRateLimited",
+    "LLMRequestsForbidden",
+    "LLMTimeout",
+    "Message",
+    "OpenAICompatClient",
+    "RecordingClient",
+    "ReplayClient",
+    "ResponseFormat",
+    "SystemMessage",
+    "TextPart",
+    "Usage",
+    "UserMessage",
+    "complete_json",
+    "dump_messages",
+    "forbid_model_requests",
+    "load_messages",
+    "make_client",
+    "model_requests_allowed",
+    "parse_json_answer",
+    "redact",
+]

@@ -1,0 +1,280 @@
+"""Algorithm 1 of the paper: the MARS skill acquisition and execution loop, over trials.
+
+A trial is one episode from a freshly reset, seeded scene with a budget of `max_skills` skill
+executions. Per step: the planner proposes a skill or stops; the shield and executor run it;
+perception observes; the monitor returns (outcome, feedback, refined skill, reset, remember);
+memory and history are updated; the scene is reset when the monitor asks. The task oracle
+scores each trial after it ends — it is never shown to an agent. Memory persists across trials
+(and runs, when a directory is given); the interaction history does not.
+
+Metrics (README, "Trials and metrics"): S_R = successful trials / trials; T_S = index of the
+first successful trial (0 = the first trial succeeded, T = never); monitor accuracy = share of
+trials in which the monitor's last verdict ("task complete" or not) agreed with the oracle.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from mars_skills.agents.protocol import (
+    HistoryEntry,
+    Monitor,
+    MonitorContext,
+    Planner,
+    PlannerContext,
+    Retrieved,
+    Stop,
+    Verdict,
+)
+from mars_skills.memory import ObjectDescriptor, SkillMemory
+from mars_skills.scene.graph import SceneGraph, diff
+from mars_skills.sim.session import SimSession, step_succeeded
+from mars_skills.sim.tasks.task import Task
+from mars_skills.skill import Skill
+from mars_skills.trace import Trace
+
+IMAGE_CAMERA = "front"
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    trials: int = 10
+    max_skills: int = 8
+    seed: int = 0
+    use_monitor: bool = True
+    retrieve_k: int = 5
+
+
+@dataclass
+class TrialResult:
+    trial: int
+    seed: int
+    success: bool
+    skills_executed: int
+    judged_done: bool | None = None  # the monitor's last word: is the task complete?
+    stop_reason: str = ""
+    wall_s: float = 0.0
+    resets: int = 0
+
+
+@dataclass
+class RunResult:
+    instruction: str
+    scene: str
+    robot: str
+    task: str | None
+    trials: list[TrialResult]
+    model_calls: int = 0
+    tokens: int = 0
+    cost_usd: float = 0.0
+
+    @property
+    def success_rate(self) -> float:
+        return sum(t.success for t in self.trials) / max(len(self.trials), 1)
+
+    @property
+    def trials_to_success(self) -> int:
+        return next((i for i, t in enumerate(self.trials) if t.success), len(self.trials))
+
+    def summary(self) -> dict[str, Any]:
+        judged = [t.judged_done == t.success for t in self.trials if t.judged_done is not None]
+        return {
+            "instruction": self.instruction,
+            "scene": self.scene,
+            "robot": self.robot,
+            "task": self.task,
+            "trials": len(self.trials),
+            "S_R": self.success_rate,
+            "T_S": self.trials_to_success,
+            "skills_executed": sum(t.skills_executed for t in self.trials),
+            "monitor_accuracy": (sum(judged) / len(judged)) if judged else None,
+            "wall_s": round(sum(t.wall_s for t in self.trials), 3),
+            "model_calls": self.model_calls,
+            "tokens": self.tokens,
+            "estimated_cost_usd": round(self.cost_usd, 4),
+            "per_trial": [
+                {
+                    "trial": t.trial,
+                    "seed": t.seed,
+                    "success": t.success,
+                    "skills": t.skills_executed,
+                    "resets": t.resets,
+                    "stop": t.stop_reason,
+                    "wall_s": round(t.wall_s, 3),
+                }
+                for t in self.trials
+            ],
+        }
+
+
+def _retrieve(
+    memory: SkillMemory | None, instruction: str, graph: SceneGraph, robot: str, k: int
+) -> list[Retrieved]:
+    if memory is None:
+        return []
+    from mars_skills.agents.intent import GroundingError, ground
+
+    target = None
+    try:
+        node = graph.node(ground(instruction, graph).target)
+        target = ObjectDescriptor.from_node(node) if node is not None else None
+    except GroundingError:
+        pass
+    hits = memory.search(instruction, target=target, embodiment=robot, k=k)
+    return [Retrieved(h.record.skill, h.score, h.reason, h.record.id) for h in hits]
+
+
+def run_loop(
+    session: SimSession,
+    instruction: str,
+    planner: Planner,
+    monitor: Monitor | None,
+    config: LoopConfig,
+    *,
+    task: Task | None = None,
+    memory: SkillMemory | None = None,
+    trace: Trace | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> RunResult:
+    """Run `config.trials` trials of `instruction`; see the module docstring."""
+    trace = trace or Trace(None)
+    robot = session.robot.name
+    gripper = session.robot.gripper
+    result = RunResult(instruction, session.scene.name, robot, task.name if task else None, [])
+    for k in range(config.trials):
+        seed = config.seed + k
+        wall0 = time.perf_counter()
+        session.reset(seed)
+        start = session.world.snapshot()  # for the oracle only
+        tr = TrialResult(trial=k, seed=seed, success=False, skills_executed=0)
+        history: list[HistoryEntry] = []
+        graph = first = session.graph()
+        image = session.cameras.render(IMAGE_CAMERA, ("rgb",)).rgb
+        trace.event("trial_start", k, 0, seed=seed, instruction=instruction)
+        for step in range(config.max_skills):
+            if progress is not None:
+                progress(k, step, time.perf_counter() - wall0)
+            retrieved = _retrieve(memory, instruction, graph, robot, config.retrieve_k)
+            ctx = PlannerContext(
+                instruction,
+                graph,
+                image,
+                robot,
+                gripper,
+                retrieved,
+                tuple(history),
+                first_graph=first,
+            )
+            proposal = planner.propose(ctx)
+            trace.event(
+                "proposal",
+                k,
+                step,
+                proposal=proposal,
+                retrieved=[
+                    {"id": r.record_id, "score": r.score, "reason": r.reason} for r in retrieved
+                ],
+            )
+            if isinstance(proposal, Stop):
+                tr.stop_reason = proposal.reason
+                break
+            trace.image(k, step, "before", image)
+            trace.graph(k, step, "before", graph)
+            (report,) = session.run(proposal)[:1]
+            tr.skills_executed += 1
+            trace.event("execution", k, step, report=report.to_dict())
+            after = session.graph()
+            image_after = session.cameras.render(IMAGE_CAMERA, ("rgb",)).rgb
+            trace.image(k, step, "after", image_after)
+            trace.graph(k, step, "after", after)
+            verdict = _judge(
+                monitor,
+                instruction,
+                proposal,
+                report,
+                graph,
+                after,
+                image,
+                image_after,
+                robot,
+                gripper,
+                step,
+                history,
+            )
+            trace.event("verdict", k, step, verdict=verdict)
+            if memory is not None and verdict.remember:
+                keep = verdict.refined or proposal
+                node = after.node(keep.target_object) or graph.node(keep.target_object)
+                desc = ObjectDescriptor.from_node(node) if node is not None else None
+                record, created = memory.add(
+                    keep, descriptor=desc, success=verdict.outcome == "success", embodiment=robot
+                )
+                trace.event("memory_write", k, step, record=record.id, created=created)
+            history.append(
+                HistoryEntry(
+                    proposal, report.status, verdict.outcome, verdict.feedback, verdict.refined
+                )
+            )
+            tr.judged_done = verdict.task_complete
+            if verdict.outcome == "failure" and not verdict.reset:
+                # start the next attempt from the home posture, not from where this one stopped
+                session.executor.home()
+                after = session.graph()
+                image_after = session.cameras.render(IMAGE_CAMERA, ("rgb",)).rgb
+                trace.event("home", k, step)
+            graph, image = after, image_after
+            if verdict.reset:
+                tr.resets += 1
+                session.reset(seed)
+                graph = first = session.graph()
+                image = session.cameras.render(IMAGE_CAMERA, ("rgb",)).rgb
+                trace.event("reset", k, step, reason=verdict.feedback)
+        else:
+            tr.stop_reason = f"skill budget of {config.max_skills} used"
+        if task is not None:
+            session.world.step(round(0.5 / session.world.timestep_s))
+            tr.success = task.success(start, session.world.snapshot())
+            trace.event("oracle", k, tr.skills_executed, task=task.name, success=tr.success)
+        tr.wall_s = time.perf_counter() - wall0
+        result.trials.append(tr)
+    trace.write_json("summary.json", result.summary())
+    return result
+
+
+def _judge(
+    monitor: Monitor | None,
+    instruction: str,
+    skill: Skill,
+    report: Any,
+    before: SceneGraph,
+    after: SceneGraph,
+    img0: Any,
+    img1: Any,
+    robot: str,
+    gripper: str,
+    step: int,
+    history: list[HistoryEntry],
+) -> Verdict:
+    """The monitor's verdict; without a monitor, the executor's own status decides and
+    nothing is refined (the paper's planner-only baselines)."""
+    if monitor is None:
+        ok = step_succeeded(skill, report)
+        return Verdict(outcome="success" if ok else "failure", feedback=report.reason, remember=ok)
+    ctx = MonitorContext(
+        instruction,
+        skill,
+        report,
+        before,
+        after,
+        diff(before, after),
+        img0,
+        img1,
+        robot,
+        gripper,
+        step,
+        tuple(history),
+    )
+    return monitor.evaluate(ctx)
