@@ -103,6 +103,15 @@ def _client(
     return client
 
 
+def _report_for_prompt(ctx: MonitorContext) -> dict[str, Any]:
+    """The report without wall-clock timings: prompts must be the same on every replay."""
+    d = ctx.report.to_dict()
+    d.pop("wall_time_s", None)
+    if d.get("telemetry"):
+        d["telemetry"].pop("solve_time_ms_median", None)
+    return d
+
+
 def _history_text(ctx: PlannerContext) -> str:
     if not ctx.history:
         return "history: (nothing executed yet)"
@@ -117,8 +126,8 @@ def _history_text(ctx: PlannerContext) -> str:
     return "\n".join(lines)
 
 
-class LLMPlanner:
-    """The planning agent on a language model."""
+class _ModelAgent:
+    """What both model-backed agents share: a client, the trace, one validated ask."""
 
     def __init__(self, client: LLMClient, trace: Any = None) -> None:
         self.client, self.trace = client, trace
@@ -133,8 +142,25 @@ class LLMPlanner:
         replay: Path | None = None,
         meter: Meter,
         trace: Any = None,
-    ) -> LLMPlanner:
+    ) -> Any:
         return cls(_client(spec, base_url, record, replay, meter), trace)
+
+    def _ask(self, msgs: list[Any], model_cls: type[Any]) -> tuple[Any, list[Any]]:
+        """(validated answer or None, attempts); LLMError propagates."""
+        answer, attempts = complete_json(self.client, msgs, model_cls, MAX_ATTEMPTS)
+        if self.trace is not None:
+            self.trace.prompt(
+                [
+                    m.model_dump(mode="json", exclude={"parts"}) | {"text": getattr(m, "text", "")}
+                    for m in msgs
+                ],
+                [a.model_dump(mode="json") for a in attempts],
+            )
+        return answer, attempts
+
+
+class LLMPlanner(_ModelAgent):
+    """The planning agent on a language model."""
 
     def messages(self, ctx: PlannerContext) -> list[Any]:
         retrieved = [
@@ -175,31 +201,15 @@ class LLMPlanner:
         return answer.skill
 
 
-class LLMMonitor:
+class LLMMonitor(_ModelAgent):
     """The monitoring agent on a language model."""
-
-    def __init__(self, client: LLMClient, trace: Any = None) -> None:
-        self.client, self.trace = client, trace
-
-    @classmethod
-    def from_spec(
-        cls,
-        spec: str,
-        *,
-        base_url: str | None = None,
-        record: Path | None = None,
-        replay: Path | None = None,
-        meter: Meter,
-        trace: Any = None,
-    ) -> LLMMonitor:
-        return cls(_client(spec, base_url, record, replay, meter), trace)
 
     def messages(self, ctx: MonitorContext) -> list[Any]:
         parts: list[Any] = [
             f"instruction: {ctx.instruction}",
             f"robot: {ctx.robot} ({ctx.gripper} gripper)",
             "skill that ran: " + ctx.skill.model_dump_json(),
-            "execution report: " + json.dumps(ctx.report.to_dict()),
+            "execution report: " + json.dumps(_report_for_prompt(ctx)),
             "scene graph BEFORE:\n" + ctx.graph_before.to_prompt_text(),
             "scene graph AFTER:\n" + ctx.graph_after.to_prompt_text(),
             "difference: " + ctx.diff.model_dump_json(),
