@@ -76,12 +76,9 @@ def run_trial(folder: str, case: Case, robot: str, seed: int) -> dict[str, Any]:
     session = SimSession(case.scene, robot=robot)
     try:
         task = get_task(session.scene.name, case.task)
+        session.initial_articulations = dict(case.initial.get("articulations", {}))
+        session.initial_indicators = dict(case.initial.get("indicators", {}))
         session.reset(seed)
-        for name, value in case.initial.get("articulations", {}).items():
-            session.world.set_articulation(name, float(value))
-        for name, on in case.initial.get("indicators", {}).items():
-            session.world.set_indicator(name, bool(on))
-        session.world.step(round(REST_S / session.world.timestep_s))
         setup_ok = True
         if case.setup is not None:
             setup_doc = load_document(Path(folder) / case.setup)

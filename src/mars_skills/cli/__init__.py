@@ -11,7 +11,7 @@ import typer
 from mars_skills.cli.common import bench_app
 from mars_skills.cli.graph import graph
 from mars_skills.cli.memory import memory_app
-from mars_skills.cli.run import report, run
+from mars_skills.cli.run import eval_table2, report, run
 from mars_skills.cli.sim import sim_app, tasks
 from mars_skills.cli.skill import skill_app
 
@@ -28,5 +28,8 @@ app.command("tasks")(tasks)
 app.command("graph")(graph)
 app.command("run")(run)
 app.command("report")(report)
+eval_app = typer.Typer(no_args_is_help=True, help="Regenerate the paper's tables.")
+eval_app.command("table2")(eval_table2)
+app.add_typer(eval_app, name="eval")
 
 __all__ = ["app"]

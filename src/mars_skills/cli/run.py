@@ -58,6 +58,29 @@ def _agents(
     return p, m, meter
 
 
+def _apply_initial(session: Any, items: list[str]) -> None:
+    """--set NAME=VALUE: a jointed object's displacement (m/rad) or an indicator on/off."""
+    from mars_skills.errors import MarsError, UnknownNameError
+
+    joints = session.world.articulation_names()
+    lights = [i.name for i in session.scene.indicators]
+    for item in items:
+        name, eq, value = item.partition("=")
+        if not eq:
+            raise MarsError(f"--set {item!r}: write NAME=VALUE, e.g. drawer=0.22 or led=on")
+        if name in lights:
+            if value.lower() not in ("on", "off", "true", "false", "1", "0"):
+                raise MarsError(f"--set {item!r}: an indicator is on or off")
+            session.initial_indicators[name] = value.lower() in ("on", "true", "1")
+        elif name in joints:
+            try:
+                session.initial_articulations[name] = float(value)
+            except ValueError:
+                raise MarsError(f"--set {item!r}: {value!r} is not a number") from None
+        else:
+            raise UnknownNameError("jointed object or indicator", name, [*joints, *lights])
+
+
 @user_errors
 def run(
     instruction: Annotated[str, typer.Argument(help="What the robot should do.")],
@@ -81,6 +104,10 @@ def run(
     replay: Annotated[Path | None, typer.Option(help="Replay model calls from this file.")] = None,
     max_calls: Annotated[int | None, typer.Option(help="Stop after this many model calls.")] = None,
     max_tokens: Annotated[int | None, typer.Option(help="Stop after this many tokens.")] = None,
+    set_state: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Initial state after each reset: drawer=0.22, led=on."),
+    ] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Run MARS: the planner proposes skills, the executor runs them, the monitor judges and
@@ -92,6 +119,7 @@ def run(
     from mars_skills.trace import Trace
 
     session = SimSession(scene, robot=robot)
+    _apply_initial(session, set_state or [])
     oracle = get_task(session.scene.name, task) if task else None
     trace = Trace(out_dir)
     p, m, meter = _agents(
@@ -160,3 +188,52 @@ def report(
     from mars_skills.report import write_report
 
     out.print(f"report: {write_report(run_dir, html_out)}")
+
+
+@user_errors
+def eval_table2(
+    trials: Annotated[int, typer.Option(help="Trials per (task, variant, seed).")] = 10,
+    seeds: Annotated[str, typer.Option(help="Comma-separated base seeds.")] = "0,100,200",
+    variants: Annotated[str, typer.Option(help="mars,no_monitor,no_memory,planner_only")] = (
+        "mars,no_monitor,no_memory,planner_only"
+    ),
+    task: Annotated[list[str] | None, typer.Option(help="Only these tasks.")] = None,
+    workers: Annotated[int, typer.Option(help="Worker processes.")] = 1,
+    max_skills: Annotated[int, typer.Option(help="Skill executions per trial.")] = 8,
+    as_json: JsonOpt = False,
+) -> None:
+    """The paper's Table II/III protocol: S_R and T_S per task and agent variant, each from an
+    empty memory (offline agents: our figures, not the paper's)."""
+    from mars_skills.errors import MarsError
+    from mars_skills.eval import table2
+
+    names = tuple(v.strip() for v in variants.split(",") if v.strip())
+    bad = [v for v in names if v not in table2.VARIANTS]
+    if bad:
+        raise MarsError(f"unknown variant {bad[0]!r}; valid: {', '.join(table2.VARIANTS)}")
+    try:
+        seed_list = tuple(int(s) for s in seeds.split(","))
+    except ValueError:
+        raise MarsError(f"--seeds {seeds!r}: write integers separated by commas") from None
+    result = table2.run(trials, seed_list, names, workers, max_skills, task)
+    if as_json:
+        print_json(result)
+        return
+    t = Table(
+        "task",
+        "robot",
+        *[f"{v} T_S / S_R" for v in names],
+        title=f"Table II protocol, {trials} trials × seeds {list(seed_list)} (offline agents)",
+    )
+    for name in dict.fromkeys(r["task"] for r in result["table"]):
+        rows = {r["variant"]: r for r in result["table"] if r["task"] == name}
+        robot = next(iter(rows.values()))["robot"]
+        t.add_row(
+            name, robot, *[f"{rows[v]['T_S']:.1f} / {100 * rows[v]['S_R']:.0f}%" for v in names]
+        )
+    t.add_row(
+        "Mean",
+        "",
+        *[f"{result['mean'][v]['T_S']:.2f} / {100 * result['mean'][v]['S_R']:.0f}%" for v in names],
+    )
+    out.print(t)

@@ -67,6 +67,8 @@ class SimSession:
         self.graph_source: GraphSource = graph
         self.executor = Executor(self.world, self.view, executor)
         self.frame_hook: Callable[[], None] | None = None
+        self.initial_articulations: dict[str, float] = {}
+        self.initial_indicators: dict[str, bool] = {}
 
     @property
     def scene(self) -> SceneSpec:
@@ -77,7 +79,15 @@ class SimSession:
         return self.world.robot
 
     def reset(self, seed: int) -> None:
+        """Reset the scene for `seed`, then apply `initial_articulations` / `initial_indicators`
+        (e.g. a drawer that starts open) and let the scene settle."""
         self.world.reset(seed)
+        for name, value in self.initial_articulations.items():
+            self.world.set_articulation(name, float(value))
+        for name, on in self.initial_indicators.items():
+            self.world.set_indicator(name, bool(on))
+        if self.initial_articulations or self.initial_indicators:
+            self.world.step(round(0.2 / self.world.timestep_s))
         self.perception.reset()
 
     def observe(self, cameras: tuple[str, ...] | None = None) -> Observation:

@@ -1,0 +1,150 @@
+"""The paper's Table II/III protocol on our simulator: S_R and T_S per task and agent variant.
+
+Variants: "mars" (planner + monitor + memory), "no_monitor" (planner + memory: the planner's
+skills are judged by the executor's own status and nothing is refined), "no_memory" (planner +
+monitor, memory off), "planner_only". Each (task, variant, seed) starts from an EMPTY memory
+and runs `trials` trials with scene seeds seed, seed+1, …; memory persists across those trials.
+The agents are the offline ones unless `agents` names a model. These figures are ours, from
+rule-based agents in MuJoCo — not the paper's GPT-4o numbers.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+VARIANTS = ("mars", "no_monitor", "no_memory", "planner_only")
+
+
+@dataclass(frozen=True)
+class Row:
+    name: str
+    instruction: str
+    scene: str
+    robot: str
+    task: str
+
+
+TABLE_II = (
+    Row("Open Drawer", "open the drawer", "calvin", "ur10e", "open_drawer"),
+    Row("Close Drawer", "close the drawer", "calvin", "ur10", "close_drawer"),
+    Row("Move Slider", "move the sliding door to the left", "calvin", "ur10e", "move_slider_left"),
+    Row("Press Button", "press the button to turn on the LED", "calvin", "ur10e", "turn_on_led"),
+    Row(
+        "Pick and Place Cube",
+        "put the cube on the green pad",
+        "tabletop",
+        "ur10",
+        "pick_place_cube",
+    ),
+    Row(
+        "Pick and Place Cup in Basket",
+        "put the cup into the basket",
+        "tabletop",
+        "ur10",
+        "cup_in_basket",
+    ),
+    Row(
+        "Pick and Place Concave Box",
+        "put the concave box into the basket",
+        "tabletop",
+        "rebel",
+        "concave_box_in_basket",
+    ),
+    Row("Pick and Place Cup", "put the cup into the basket", "tabletop", "rebel", "cup_in_basket"),
+)
+# initial states the tasks need (CALVIN's close_drawer starts from an open drawer)
+INITIAL = {"close_drawer": {"drawer": 0.22}}
+
+
+def run_one(row: Row, variant: str, seed: int, trials: int, max_skills: int) -> dict[str, Any]:
+    """One (task, variant, seed) cell from an empty memory (runs in a worker process)."""
+    from mars_skills.agents.offline import OfflineMonitor, OfflinePlanner
+    from mars_skills.loop import LoopConfig, run_loop
+    from mars_skills.memory import SkillMemory
+    from mars_skills.sim.session import SimSession
+    from mars_skills.sim.tasks import get_task
+
+    session = SimSession(row.scene, robot=row.robot)
+    session.initial_articulations = dict(INITIAL.get(row.task, {}))
+    use_monitor = variant in ("mars", "no_memory")
+    use_memory = variant in ("mars", "no_monitor")
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        memory = SkillMemory(Path(tmp) / "memory") if use_memory else None
+        result = run_loop(
+            session,
+            row.instruction,
+            OfflinePlanner(),
+            OfflineMonitor(seed=seed) if use_monitor else None,
+            LoopConfig(trials=trials, max_skills=max_skills, seed=seed),
+            task=get_task(row.scene, row.task),
+            memory=memory,
+        )
+    session.close()
+    s = result.summary()
+    return {
+        "task": row.name,
+        "robot": row.robot,
+        "variant": variant,
+        "seed": seed,
+        "S_R": s["S_R"],
+        "T_S": s["T_S"],
+        "skills": s["skills_executed"],
+        "monitor_accuracy": s["monitor_accuracy"],
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def run(
+    trials: int = 10,
+    seeds: tuple[int, ...] = (0, 100, 200),
+    variants: tuple[str, ...] = VARIANTS,
+    workers: int = 1,
+    max_skills: int = 8,
+    tasks: list[str] | None = None,
+) -> dict[str, Any]:
+    rows = [r for r in TABLE_II if not tasks or r.task in tasks or r.name in tasks]
+    jobs = [(r, v, s, trials, max_skills) for r in rows for v in variants for s in seeds]
+    t0 = time.perf_counter()
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            cells = list(pool.map(run_one, *zip(*jobs, strict=True)))
+    else:
+        cells = [run_one(*j) for j in jobs]
+    table = []
+    for r in rows:
+        for v in variants:
+            mine = [c for c in cells if c["task"] == r.name and c["variant"] == v]
+            table.append(
+                {
+                    "task": r.name,
+                    "robot": r.robot,
+                    "variant": v,
+                    "seeds": len(mine),
+                    "S_R": statistics.mean(c["S_R"] for c in mine),
+                    "T_S": statistics.mean(c["T_S"] for c in mine),
+                }
+            )
+    means = {
+        v: {
+            "S_R": statistics.mean(t["S_R"] for t in table if t["variant"] == v),
+            "T_S": statistics.mean(t["T_S"] for t in table if t["variant"] == v),
+        }
+        for v in variants
+    }
+    return {
+        "benchmark": "table2",
+        "agents": "offline (rule-based, not a language model)",
+        "trials": trials,
+        "seeds": list(seeds),
+        "table": table,
+        "mean": means,
+        "cells": cells,
+        "wall_s": time.perf_counter() - t0,
+    }
