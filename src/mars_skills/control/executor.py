@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -111,14 +112,19 @@ Tick = Callable[[int, np.ndarray, np.ndarray, np.ndarray], bool]
 
 def _pose_at(poses: np.ndarray, dt_s: float, t_s: float) -> np.ndarray:
     """The pose at time `t_s` along knots `poses` (K, 4, 4) spaced `dt_s` apart (0 = first):
-    linear in position, slerp in rotation; held at the last knot."""
+    linear in position, normalized quaternion interpolation in rotation (knots are close);
+    held at the last knot."""
     x = min(max(t_s / dt_s, 0.0), len(poses) - 1.0)
     j = min(int(x), len(poses) - 2)
     a = x - j
     T = np.eye(4)
     T[:3, 3] = (1 - a) * poses[j, :3, 3] + a * poses[j + 1, :3, 3]
-    slerp = Slerp([0.0, 1.0], Rotation.from_matrix(poses[j : j + 2, :3, :3]))
-    T[:3, :3] = slerp([a]).as_matrix()[0]
+    q0, q1, r = np.zeros(4), np.zeros(4), np.zeros(9)
+    mujoco.mju_mat2Quat(q0, poses[j, :3, :3].ravel())
+    mujoco.mju_mat2Quat(q1, poses[j + 1, :3, :3].ravel())
+    q = (1 - a) * q0 + a * (q1 if q0 @ q1 >= 0 else -q1)
+    mujoco.mju_quat2Mat(r, q / np.linalg.norm(q))
+    T[:3, :3] = r.reshape(3, 3)
     return T
 
 
@@ -154,6 +160,7 @@ class Executor:
         self._n_phys = max(1, round(self.config.control_dt_s / world.timestep_s))
         self._on_tick: Callable[[], None] | None = None
         self._cached: tuple[float, SceneView] | None = None
+        self._mpcs: dict[MPCConfig, PoseMPC] = {}
 
     # ------------------------------------------------------------------ public
     def run(self, skill: Skill, on_tick: Callable[[], None] | None = None) -> ExecutionReport:
@@ -223,6 +230,14 @@ class Executor:
         w.hold_joints(q1)
         w.step(round(0.3 / w.timestep_s))
         return bool(np.max(np.abs(w.joint_positions() - q1)) < 0.05)
+
+    def _mpc(self, config: MPCConfig) -> PoseMPC:
+        """One compiled solver per configuration (building one takes tens of ms)."""
+        if config not in self._mpcs:
+            self._mpcs[config] = PoseMPC(config)
+        mpc = self._mpcs[config]
+        mpc.reset()
+        return mpc
 
     def _view(self) -> SceneView:
         """The perceived scene now; perceived once per instant of sim time."""
@@ -442,8 +457,10 @@ class Executor:
         hp = c.hyperparameters
         lo = self.p_world_shoulder - self.limits.reach_m
         hi = self.p_world_shoulder + self.limits.reach_m
-        lo[2] = min(T[2, 3] for T in targets) - 0.05
-        mpc = PoseMPC(
+        # floor of the workspace just under the lowest target, on a 5 cm grid so skills share
+        # one compiled solver
+        lo[2] = math.floor((min(T[2, 3] for T in targets) - 0.05) / 0.05) * 0.05
+        mpc = self._mpc(
             MPCConfig(
                 horizon=hp.horizon,
                 dt_s=hp.dt_s,

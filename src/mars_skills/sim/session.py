@@ -23,7 +23,7 @@ from mars_skills.scene.graph import SceneGraph
 from mars_skills.scene.perception import Perception
 from mars_skills.scene.segmenters import make_segmenter
 from mars_skills.scene.truth import truth_of_world
-from mars_skills.sim.render import WRIST, Cameras
+from mars_skills.sim.render import MODES, WRIST, Cameras, Mode
 from mars_skills.sim.scene_spec import SceneSpec
 from mars_skills.sim.world import World
 from mars_skills.skill import Plan, Skill
@@ -65,6 +65,8 @@ class SimSession:
             self.world.scene, self.world.robot, self.world.T_world_base, seg
         )
         self.graph_source: GraphSource = graph
+        needs_rgb = segmenter != "sim" or bool(self.world.scene.indicators)
+        self._modes: tuple[Mode, ...] = MODES if needs_rgb else ("depth", "segmentation")
         self.executor = Executor(self.world, self.view, executor)
         self.frame_hook: Callable[[], None] | None = None
         self.initial_articulations: dict[str, float] = {}
@@ -91,8 +93,11 @@ class SimSession:
         self.perception.reset()
 
     def observe(self, cameras: tuple[str, ...] | None = None) -> Observation:
-        """RGB-D (+ segmentation in simulation) of the session's cameras and proprioception."""
-        return self.cameras.observe(cameras or self.camera_names)
+        """RGB-D (+ segmentation in simulation) of the session's cameras and proprioception.
+
+        With the sim segmenter in a scene without lights, colour is not needed to build the
+        graph, so only depth and segmentation are rendered (a third of the render time)."""
+        return self.cameras.observe(cameras or self.camera_names, self._modes)
 
     def graph(self) -> SceneGraph:
         """The scene graph now: perceived (default) or from ground truth (debugging only)."""

@@ -363,14 +363,16 @@ class World:
             if self.robot.gripper == "vacuum" and self.data.ctrl[self._vac_act] > 0.5
             else -1
         )
-        for i in range(d.ncon):
-            c = d.contact[i]
-            a, b = self.geom_object[c.geom1], self.geom_object[c.geom2]
-            if (a == robot) == (b == robot) or pad in (c.geom1, c.geom2):
-                continue
-            mujoco.mj_contactForce(m, d, i, f6)
-            f_world = c.frame.reshape(3, 3).T @ f6[:3]  # contact frame -> world
-            total += f_world if b == robot else -f_world
+        geoms = d.contact.geom[: d.ncon]
+        if len(geoms) == 0:
+            return 0.0
+        on_robot = self.geom_object[geoms] == robot
+        pick = (on_robot[:, 0] != on_robot[:, 1]) & ~(geoms == pad).any(axis=1)
+        frames = d.contact.frame[: d.ncon]
+        for i in np.flatnonzero(pick):
+            mujoco.mj_contactForce(m, d, int(i), f6)
+            f_world = frames[i].reshape(3, 3).T @ f6[:3]  # contact frame -> world
+            total += f_world if on_robot[i, 1] else -f_world
         return float(np.linalg.norm(total))
 
     @property
@@ -473,12 +475,14 @@ class World:
         d = self.data
         pairs: set[frozenset[str]] = set()
         names = (*self._contact_names, FLOOR)
-        for c in d.contact[: d.ncon]:
-            if c.dist > 0.002:
-                continue
-            a, b = self.geom_object[c.geom1], self.geom_object[c.geom2]
-            if a == -1 or b == -1 or a == b:
-                continue
+        geoms = d.contact.geom[: d.ncon]
+        objs = self.geom_object[geoms] if len(geoms) else np.zeros((0, 2), np.int32)
+        keep = (
+            (d.contact.dist[: d.ncon] <= 0.002)
+            & (objs != -1).all(axis=1)
+            & (objs[:, 0] != objs[:, 1])
+        )
+        for a, b in objs[keep]:
             pairs.add(frozenset((names[a], names[b])))
         if self.vacuum_mode == "weld":  # a welded object hangs on the cup even with a gap
             for name, eq in self._welds.items():
