@@ -145,3 +145,13 @@ def test_unknown_names_list_the_valid_ones(make_world):
         World("tabletop", robot="panda")
     with pytest.raises(UnknownNameError, match="unknown scene 'kitchen'; valid: calvin, tabletop"):
         World("kitchen")
+
+
+def test_jointed_parts_stay_where_they_are_pushed(make_world):
+    """Dry friction holds the switch lever against its weight on the slope (no creep)."""
+    w: World = make_world("calvin", "ur10e")
+    w.reset(0)
+    w.set_articulation("switch", 0.088)
+    w.step(int(10.0 / w.timestep_s))
+    assert w.articulation("switch") > 0.083
+    assert w.indicator("lightbulb") is True

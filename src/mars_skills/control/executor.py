@@ -150,7 +150,17 @@ class Executor:
         self.arm = ArmModel.from_pose(world.robot, T_base)
         # commands at 80 % of the joint speed limits leave room for the joint controller's
         # transients under the safety monitor's 110 % stop
-        self.ik = ArmIK(self.arm, IKConfig(dt_s=self.config.control_dt_s, velocity_scale=0.8))
+        # (streaming: tolerances far below the waypoint tolerance, or a reference a few mm away
+        # counts as reached and the arm stalls short of it)
+        self.ik = ArmIK(
+            self.arm,
+            IKConfig(
+                dt_s=self.config.control_dt_s,
+                velocity_scale=0.8,
+                position_tolerance_m=1e-5,
+                orientation_tolerance_rad=1e-4,
+            ),
+        )
         self.limits = safety_limits(world.robot)
         self.monitor = RuntimeMonitor(world.robot, self.limits)
         self.adapter = ToolFrameAdapter.for_robot(world.robot)

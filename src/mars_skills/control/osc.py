@@ -188,6 +188,10 @@ def osc_torques(
     Lam = (V * (s / (s * s + _EIG_DAMPING**2))) @ V.T
     singular = bool(s[0] < _SINGULAR_EIG)
 
+    # Known limit: the pose error on a force-controlled axis still reaches the other axes
+    # through Λ's off-diagonal terms, so keep that axis' setpoint near the contact (a setpoint
+    # centimetres behind a surface tilts and slides the tool); masking it before Λ as well
+    # decouples the axes but let the tool drift 6 mm under a 30 N press in the closed-loop test.
     wrench = (1.0 - f) * (Lam @ (K * e)) - Lam @ (D * xd) + f * F_target
     wrench_cmd = np.clip(wrench, -w_max, w_max)
     saturated = not np.array_equal(wrench_cmd, wrench)

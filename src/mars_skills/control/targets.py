@@ -52,11 +52,15 @@ def _frame(z: np.ndarray, y_hint: np.ndarray) -> np.ndarray:
 
 
 def canonical_grasp(T_world_grasp: np.ndarray, p_world_base: np.ndarray) -> np.ndarray:
-    """The same grasp with the sign of its y axis fixed (a half turn about z if needed)."""
+    """The same grasp point and approach with the convention's y axis: for a side grasp y is
+    up (fingers close vertically, offsets [.., +y, ..] go up); for a top grasp the sign of y
+    is fixed to the robot's left (a half turn about z if needed)."""
     R = T_world_grasp[:3, :3]
     z, y = R[:, 2], R[:, 1]
-    if abs(z[2]) < 0.7:  # side grasp: y up
-        flip = y[2] < 0
+    if abs(z[2]) < 0.7:  # side grasp: y is world up made orthogonal to the approach
+        T = T_world_grasp.copy()
+        T[:3, :3] = _frame(z, np.array([0.0, 0.0, 1.0]))
+        return T
     else:  # top grasp: y to the robot's left, seen from the base towards the grasp
         forward = T_world_grasp[:3, 3] - np.asarray(p_world_base, float)[:3]
         forward[2] = 0.0

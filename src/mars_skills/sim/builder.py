@@ -77,6 +77,10 @@ def _add_object(spec: mujoco.MjSpec, parent: mujoco.MjsBody, obj: ObjectSpec) ->
             stiffness=j.stiffness,
             springref=j.spring_ref * scale,
             armature=j.armature,
+            # dry friction held by a stiff constraint: a part under a load below its friction
+            # (a lever on a slope) stays put instead of creeping (the defaults crept ~9 mm/s)
+            solref_friction=[2 * spec.option.timestep, 1.0],
+            solimp_friction=[0.99, 0.999, 0.001, 0.5, 2.0],
         )
     solid = [g for g in obj.geoms if g.collide]
     volume = sum(geom_volume_m3(g) for g in solid)

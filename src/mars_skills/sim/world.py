@@ -136,6 +136,10 @@ class World:
             )
         else:
             self._grip_act = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "robot/gripper")
+            self._finger_vadr = [
+                m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"robot/finger_{s}")]
+                for s in ("left", "right")
+            ]
             self._finger_qadr = [
                 m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"robot/finger_{s}")]
                 for s in ("left", "right")
@@ -327,8 +331,12 @@ class World:
             return GripperState(kind="vacuum", vacuum_on=on, holding=holding)
         opening = float(d.qpos[self._finger_qadr].sum())
         cmd = float(d.ctrl[self._grip_act])
+        # the fingers were told to close, have stopped, and stopped on something
+        still = float(np.abs(d.qvel[self._finger_vadr]).max()) < 0.005
         return GripperState(
-            kind="parallel", opening_m=opening, holding=bool(cmd < 0.005 and opening > 0.005)
+            kind="parallel",
+            opening_m=opening,
+            holding=bool(cmd < 0.005 and opening > 0.005 and still),
         )
 
     def _pad_sealed(self) -> bool:
