@@ -140,26 +140,48 @@ def place(
 
 
 def articulate(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
-    """Drawer, sliding door: grip the handle from the front, move along the joint."""
+    """Drawer, sliding door: grip the handle, move it along the joint (opening direction from
+    the map); a drawer is closed by pushing its handle with the open tool."""
+    slow = {"max_speed_m_s": 0.15, "max_accel_m_s2": 0.5}
+    if intent.family == "close_drawer":
+        return _skill(
+            "close_drawer_push",
+            "Stand off in front of the drawer handle and push the drawer "
+            "in along its joint with the open tool, then back off.",
+            intent,
+            "front",
+            [
+                _wp("grasp", (0, -0.04, 0.12), "world", tolerance_m=0.02),  # clear the desk edge
+                _wp(offset=(0, 0, -0.04), tolerance_m=0.006),
+                _wp(tolerance_m=0.004),
+                _wp("previous", (-0.21, 0, 0), "articulation", tolerance_m=0.01),
+                _wp("previous", (0.06, 0, 0), "articulation", tolerance_m=0.01),
+            ],
+            {"mode": "always_open"},
+            robot,
+            hyper={"max_speed_m_s": 0.2, "max_accel_m_s2": 1.0},
+            offset=(0.0, 0.0, -0.045),
+            termination={"required": [{"subject": "drawer", "predicate": "is_closed"}]},
+        )
     if intent.family == "open_drawer":
-        dist, state, what = 0.18, "is_open", "drawer"
-    elif intent.family == "close_drawer":
-        dist, state, what = -0.2, "is_closed", "drawer"
+        dist, state, what, cand = 0.18, "is_open", "drawer", "front"
     else:
         left = intent.direction == "left"
         dist, state, what = (0.2 if left else -0.2), ("is_left" if left else "is_right"), "slider"
+        cand = "top"
     return _skill(
         f"{intent.family}_{intent.direction}".rstrip("_"),
-        f"Grip the {intent.target} from the front and move it {abs(dist):g} m along its joint.",
+        f"Grip the {intent.target} ({cand} grasp) and move it {abs(dist):g} m along its joint.",
         intent,
-        "front",
+        cand,
         [
             _wp(offset=(0, 0, -0.08), tolerance_m=0.005),
-            _wp(offset=(0, 0, 0.01), tolerance_m=0.006),
-            _wp("previous", (dist, 0, 0), "articulation"),
+            _wp(tolerance_m=0.003),
+            _wp("previous", (dist, 0, 0), "articulation", tolerance_m=0.01),
         ],
-        {"mode": "close_when_near", "reference": "grasp", "tau_m": 0.015},
+        {"mode": "close_when_near", "reference": "grasp", "tau_m": 0.006},
         robot,
+        hyper=slow,
         termination={"required": [{"subject": what, "predicate": state}]},
     )
 
@@ -172,24 +194,32 @@ def press(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
             _wp(offset=(0, 0, 0.025)),
             _wp("previous", (0, 0, 0.08), "world"),
         ]
-        cand, light = "top", "led"
-    else:
-        wps = [
-            _wp(offset=(0, 0, -0.06), tolerance_m=0.004),
-            _wp(offset=(0, 0, 0.01)),
-            _wp("previous", (0.09 if want == "is_on" else -0.09, 0, 0), "articulation"),
-            _wp("previous", (0, -0.06, 0.0), "world"),
-        ]
-        cand, light = "front", "lightbulb"
+        return _skill(
+            f"press_button_{intent.direction or 'on'}",
+            f"Press the button from above so the LED turns {intent.direction or 'on'}.",
+            intent,
+            "top",
+            wps,
+            {"mode": "always_closed"},
+            robot,
+            termination={"required": [{"subject": "led", "predicate": want}]},
+        )
+    dist = 0.075 if want == "is_on" else -0.05
     return _skill(
-        f"{intent.family}_{intent.direction or 'on'}",
-        f"Press/move the {intent.target} so the {light} turns {intent.direction or 'on'}.",
+        f"switch_light_{intent.direction or 'on'}",
+        f"Grip the switch lever from above and slide it {dist:+g} m along its joint so the "
+        f"light bulb turns {intent.direction or 'on'}.",
         intent,
-        cand,
-        wps,
-        {"mode": "always_closed"},
+        "top",
+        [
+            _wp(offset=(0, 0, -0.12), tolerance_m=0.006),
+            _wp(tolerance_m=0.004),
+            _wp("previous", (dist, 0, 0), "articulation", tolerance_m=0.008),
+        ],
+        {"mode": "close_when_near", "reference": "grasp", "tau_m": 0.007},
         robot,
-        termination={"required": [{"subject": light, "predicate": want}]},
+        hyper={"max_speed_m_s": 0.1, "max_accel_m_s2": 0.5},
+        termination={"required": [{"subject": "lightbulb", "predicate": want}]},
     )
 
 
