@@ -493,7 +493,10 @@ class Executor:
             t = w.time_s
             if plan.i != i or t - plan.t >= cfg.mpc_period_s - 1e-9:
                 goal = targets[i]
-                res = mpc.solve(p, v, R, goal[:3, 3], goal[:3, :3])
+                # the measured TCP speed may exceed the plan's bound for a moment (a fast wrist
+                # turn swings the tool): start the plan from the nearest feasible velocity
+                v0 = np.clip(v, -hp.max_speed_m_s, hp.max_speed_m_s)
+                res = mpc.solve(p, v0, R, goal[:3, 3], goal[:3, :3])
                 solve_ms.append(1000 * res.solve_time_s)
                 T_now = np.eye(4)
                 T_now[:3, :3], T_now[:3, 3] = R, p
