@@ -148,3 +148,34 @@ def test_report_is_one_self_contained_page(tmp_path: Path):
     page = (tmp_path / "run" / "report.html").read_text()
     assert page.startswith("<!doctype html>") and "data:image/png;base64," in page
     assert "http://" not in page and "https://" not in page
+
+
+def test_a_skill_learned_on_the_concave_box_transfers_to_the_cup(tmp_path: Path):
+    """The paper's transfer: with the memory kept, the cup succeeds on its first trial using
+    the (depth-scaled) skills learned on the open box."""
+    session = SimSession("tabletop", "ur10")
+    memory = SkillMemory(tmp_path / "memory")
+    run_loop(
+        session,
+        "put the concave box into the basket",
+        OfflinePlanner(),
+        OfflineMonitor(seed=0),
+        LoopConfig(trials=1, max_skills=8, seed=0),
+        task=get_task("tabletop", "concave_box_in_basket"),
+        memory=memory,
+    )
+    trace = Trace(tmp_path / "cup")
+    result = run_loop(
+        session,
+        "put the cup into the basket",
+        OfflinePlanner(),
+        OfflineMonitor(seed=0),
+        LoopConfig(trials=1, max_skills=8, seed=50),
+        task=get_task("tabletop", "cup_in_basket"),
+        memory=memory,
+        trace=trace,
+    )
+    session.close()
+    assert result.trials[0].success
+    first = next(e for e in read_events(tmp_path / "cup") if e["kind"] == "proposal")
+    assert "concave_box" in first["proposal"]["name"], "the first skill came from memory"

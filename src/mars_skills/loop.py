@@ -124,7 +124,16 @@ def _retrieve(
     except GroundingError:
         pass
     hits = memory.search(instruction, target=target, embodiment=robot, k=k)
-    return [Retrieved(h.record.skill, h.score, h.reason, h.record.id) for h in hits]
+    return [
+        Retrieved(
+            h.record.skill,
+            h.score,
+            h.reason,
+            h.record.id,
+            h.record.target.extents_m if h.record.target else None,
+        )
+        for h in hits
+    ]
 
 
 def run_loop(

@@ -28,10 +28,36 @@ MAX_FAILURES_PER_STEP = 6
 RESET_AFTER = 4  # consecutive failures after which the monitor asks for a reset
 
 
-def _retarget(skill: Skill, intent: Intent, robot: str) -> Skill:
-    """A remembered skill applied to this instruction's objects (the transfer step)."""
+def _retarget(
+    skill: Skill,
+    intent: Intent,
+    robot: str,
+    graph: SceneGraph | None = None,
+    learned_extents: tuple[float, float, float] | None = None,
+) -> Skill:
+    """A remembered skill applied to this instruction's objects (the transfer step). A grasp
+    depth learned on another object is scaled to the new object's height (a top grasp into an
+    open box of 7 cm becomes one into a cup of 10 cm)."""
     old = skill.target_object
     doc = skill.model_dump(mode="json")
+    node = graph.node(intent.target) if graph is not None else None
+    if (
+        old != intent.target
+        and node is not None
+        and learned_extents is not None
+        and doc["grasp_pose"]["candidate"] == "top"
+        and learned_extents[2] > 0
+    ):
+        off = doc["grasp_pose"]["offset_m"]
+        ratio = node.extents_m[2] / learned_extents[2]
+        doc["grasp_pose"]["offset_m"] = [off[0], off[1], round(off[2] * ratio, 4)]
+        for w in doc["controller"]["inputs"]["waypoints"]:
+            if w.get("reference") == "grasp" and w.get("frame", "grasp") == "grasp":
+                w["offset_m"] = [
+                    w["offset_m"][0],
+                    w["offset_m"][1],
+                    round(w["offset_m"][2] * max(ratio, 1.0), 4),
+                ]
     doc["target_object"] = intent.target
     if old != intent.target:
         doc["name"] = f"{skill.name}__on_{intent.target}"
@@ -106,7 +132,7 @@ class OfflinePlanner:
         for r in ctx.retrieved:
             if r.score < self.min_retrieval_score or step_kind(r.skill) != kind:
                 continue
-            skill = _retarget(r.skill, intent, ctx.robot)
+            skill = _retarget(r.skill, intent, ctx.robot, ctx.graph, r.target_extents_m)
             if kind == "place" and grasp is not None:  # carry it the way it was picked
                 skill = skill.model_copy(update={"grasp_pose": picked.grasp_pose})  # type: ignore[union-attr]
             if skill.name not in tried:

@@ -60,6 +60,7 @@ class Retrieved:
     score: float
     reason: str
     record_id: str
+    target_extents_m: tuple[float, float, float] | None = None  # of the object it was learned on
 
 
 @dataclass(frozen=True)
