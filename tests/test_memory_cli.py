@@ -66,7 +66,9 @@ def test_add_list_show_search_rm(store):
     listing = json.loads(out)
     assert listing["memory"] == str(store) and listing["invalid"] == []
     ids = [r["id"] for r in listing["records"]]
-    assert len(ids) >= 3 and all(r["embodiments"] == ["ur10"] for r in listing["records"])
+    # -r names the embodiment of this execution; a skill that says where it was learned keeps
+    # that embodiment too (the exported learned skills carry "rebel")
+    assert len(ids) >= 3 and all("ur10" in r["embodiments"] for r in listing["records"])
 
     code, out, _ = run("memory", "list", "--memory", str(store))
     assert code == 0 and f"{len(ids)} records, 0 invalid" in out
