@@ -59,6 +59,7 @@ class World:
         self._tau_cmd = np.zeros(_N_ARM)
         self._torque_mode = False
         self._indicator_on: dict[str, bool] = {}
+        self._close_cmd_time_s = 0.0
         self._driver_pressed: dict[str, bool] = {}
 
     # ------------------------------------------------------------------ indices
@@ -136,10 +137,6 @@ class World:
             )
         else:
             self._grip_act = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "robot/gripper")
-            self._finger_vadr = [
-                m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"robot/finger_{s}")]
-                for s in ("left", "right")
-            ]
             self._finger_qadr = [
                 m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"robot/finger_{s}")]
                 for s in ("left", "right")
@@ -320,7 +317,10 @@ class World:
         """Command the parallel gripper's finger distance (0 closed … 0.085 m open)."""
         if self.robot.gripper != "parallel":
             raise MarsError(f"robot {self.robot.name!r} has a vacuum gripper; use set_vacuum")
-        self.data.ctrl[self._grip_act] = float(np.clip(opening_m, 0.0, 0.085))
+        target = float(np.clip(opening_m, 0.0, 0.085))
+        if target < 0.005 <= self.data.ctrl[self._grip_act]:
+            self._close_cmd_time_s = self.time_s
+        self.data.ctrl[self._grip_act] = target
 
     def gripper_state(self) -> GripperState:
         """What the gripper's own sensors report (no ground truth about objects)."""
@@ -331,12 +331,13 @@ class World:
             return GripperState(kind="vacuum", vacuum_on=on, holding=holding)
         opening = float(d.qpos[self._finger_qadr].sum())
         cmd = float(d.ctrl[self._grip_act])
-        # the fingers were told to close, have stopped, and stopped on something
-        still = float(np.abs(d.qvel[self._finger_vadr]).max()) < 0.005
+        # told to close long enough ago to have closed (fingers take < 0.3 s), and stopped
+        # on something (a velocity test is fooled by the pads' contact chatter)
+        closed_for = self.time_s - self._close_cmd_time_s if cmd < 0.005 else -1.0
         return GripperState(
             kind="parallel",
             opening_m=opening,
-            holding=bool(cmd < 0.005 and opening > 0.005 and still),
+            holding=bool(closed_for >= 0.3 and opening > 0.002),
         )
 
     def _pad_sealed(self) -> bool:
@@ -490,8 +491,9 @@ class World:
             & (objs != -1).all(axis=1)
             & (objs[:, 0] != objs[:, 1])
         )
-        for a, b in objs[keep]:
-            pairs.add(frozenset((names[a], names[b])))
+        floor = len(names) - 1
+        for a, b in objs[keep]:  # the floor's index is -2 in geom_object: name it explicitly
+            pairs.add(frozenset((names[floor if a == -2 else a], names[floor if b == -2 else b])))
         if self.vacuum_mode == "weld":  # a welded object hangs on the cup even with a gap
             for name, eq in self._welds.items():
                 if d.eq_active[eq]:
