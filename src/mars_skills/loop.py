@@ -44,7 +44,6 @@ class LoopConfig:
     trials: int = 10
     max_skills: int = 8
     seed: int = 0
-    use_monitor: bool = True
     retrieve_k: int = 5
 
 

@@ -126,7 +126,7 @@ def run(
         agents, planner, monitor, base_url, record, replay, max_calls, max_tokens, seed, trace
     )
     mem = None if no_memory else SkillMemory(memory or default_memory_dir())
-    config = LoopConfig(trials=trials, max_skills=max_skills, seed=seed, use_monitor=not no_monitor)
+    config = LoopConfig(trials=trials, max_skills=max_skills, seed=seed)
     with Progress(transient=True, disable=as_json) as bar:
         job = bar.add_task("trials", total=trials)
 

@@ -60,7 +60,6 @@ class ExecutorConfig:
     event_check_delay_s: float = 0.3  # check again this long after a waypoint or gripper event
     max_controller_failures: int = 10
     orientation_tolerance_rad: float = math.radians(5.0)
-    settle_speed_m_s: float = 0.02
 
 
 @dataclass

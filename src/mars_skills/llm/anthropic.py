@@ -12,11 +12,16 @@ model to obey, so callers validate (`structured.complete_json` feeds errors back
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from typing import Any
 
-from mars_skills.llm.http import Backoff, JSONTransport, check_base_url, resolve_api_key
+from mars_skills.llm.http import (
+    Backoff,
+    JSONTransport,
+    check_base_url,
+    post_metered,
+    resolve_api_key,
+)
 from mars_skills.llm.messages import (
     AssistantMessage,
     Completion,
@@ -191,23 +196,23 @@ class AnthropicClient:
         max_tokens: int = DEFAULT_MAX_TOKENS,
     ) -> Completion:
         """Send the conversation; with a response format, JSON is asked for in the system prompt."""
-        if self.budget is not None:
-            self.budget.check()
         payload = messages_payload(
             self.model, messages, response_format, temperature=temperature, max_tokens=max_tokens
         )
         headers = {"anthropic-version": API_VERSION}
         if self._key is not None:
             headers["x-api-key"] = self._key.get_secret_value()
-        started = time.monotonic()
-        response = self._transport.post(f"{self.base_url}/v1/messages", payload, headers)
-        completion = parse_messages_body(
-            response.body,
-            model=self.model,
-            response_format=response_format,
-            latency_s=time.monotonic() - started,
-            provider=self.provider,
+        return post_metered(
+            self._transport,
+            f"{self.base_url}/v1/messages",
+            payload,
+            headers,
+            self.budget,
+            lambda body, latency_s: parse_messages_body(
+                body,
+                model=self.model,
+                response_format=response_format,
+                latency_s=latency_s,
+                provider=self.provider,
+            ),
         )
-        if self.budget is not None:
-            self.budget.charge(completion.usage)
-        return completion

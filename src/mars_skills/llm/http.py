@@ -19,7 +19,7 @@ import re
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any, NoReturn
@@ -27,7 +27,9 @@ from urllib.parse import urlsplit, urlunsplit
 
 from pydantic import SecretStr
 
+from mars_skills.llm.messages import Completion
 from mars_skills.llm.protocol import (
+    Budget,
     LLMBadResponse,
     LLMConnectionError,
     LLMError,
@@ -320,3 +322,23 @@ def _retry_after_s(headers: Any) -> float | None:
     if when.tzinfo is None:
         when = when.replace(tzinfo=UTC)
     return max(0.0, (when - datetime.now(UTC)).total_seconds())
+
+
+def post_metered(
+    transport: JSONTransport,
+    url: str,
+    payload: dict[str, Any],
+    headers: dict[str, str],
+    budget: Budget | None,
+    parse: Callable[[Any, float], Completion],
+) -> Completion:
+    """The round trip both providers share: refuse if the budget is spent (nothing is sent),
+    POST, parse the body with `parse(body, latency_s)`, charge the budget."""
+    if budget is not None:
+        budget.check()
+    started = time.monotonic()
+    response = transport.post(url, payload, headers)
+    completion = parse(response.body, time.monotonic() - started)
+    if budget is not None:
+        budget.charge(completion.usage)
+    return completion

@@ -16,12 +16,17 @@ In every mode the text is parsed as JSON (fences tolerated); callers validate it
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from typing import Any, Literal
 from urllib.parse import urlsplit
 
-from mars_skills.llm.http import Backoff, JSONTransport, check_base_url, resolve_api_key
+from mars_skills.llm.http import (
+    Backoff,
+    JSONTransport,
+    check_base_url,
+    post_metered,
+    resolve_api_key,
+)
 from mars_skills.llm.messages import (
     AssistantMessage,
     Completion,
@@ -214,8 +219,6 @@ class OpenAICompatClient:
         max_tokens: int = DEFAULT_MAX_TOKENS,
     ) -> Completion:
         """Send the conversation; see the module docstring for how JSON is asked for."""
-        if self.budget is not None:
-            self.budget.check()
         payload = chat_payload(
             self.model,
             messages,
@@ -227,15 +230,17 @@ class OpenAICompatClient:
         headers: dict[str, str] = {}
         if self._key is not None:
             headers["Authorization"] = f"Bearer {self._key.get_secret_value()}"
-        started = time.monotonic()
-        response = self._transport.post(f"{self.base_url}/chat/completions", payload, headers)
-        completion = parse_chat_body(
-            response.body,
-            model=self.model,
-            response_format=response_format,
-            latency_s=time.monotonic() - started,
-            provider=self.provider,
+        return post_metered(
+            self._transport,
+            f"{self.base_url}/chat/completions",
+            payload,
+            headers,
+            self.budget,
+            lambda body, latency_s: parse_chat_body(
+                body,
+                model=self.model,
+                response_format=response_format,
+                latency_s=latency_s,
+                provider=self.provider,
+            ),
         )
-        if self.budget is not None:
-            self.budget.charge(completion.usage)
-        return completion
