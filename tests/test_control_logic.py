@@ -214,3 +214,16 @@ def test_runtime_monitor_stops_on_each_violation():
     out[2] = robot.q_max_rad[2] + 0.1
     assert mon.check(0.0, out, zero, 0.0).kind == "joint_limit"  # type: ignore[union-attr]
     assert mon.check(0.0, q * np.nan, zero, 0.0).kind == "non_finite"  # type: ignore[union-attr]
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(st.integers(0, 2**31), st.floats(0.0, 1.0))
+def test_setpoint_slerp_matches_scipy(seed, s):
+    from scipy.spatial.transform import Rotation, Slerp
+
+    from mars_skills.control.executor import _slerp
+
+    R_a, R_b = Rotation.random(2, random_state=seed).as_matrix()
+    expected = Slerp([0.0, 1.0], Rotation.from_matrix([R_a, R_b]))([s]).as_matrix()[0]
+    np.testing.assert_allclose(_slerp(R_a, R_b, s), expected, atol=1e-9)
+    np.testing.assert_allclose(_slerp(R_a, R_a, s), R_a, atol=1e-12)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from mars_skills.control.arm_model import ArmModel
 from mars_skills.control.gripper import GripperLatch
@@ -125,6 +125,26 @@ def _pose_at(poses: np.ndarray, dt_s: float, t_s: float) -> np.ndarray:
     mujoco.mju_quat2Mat(r, q / np.linalg.norm(q))
     T[:3, :3] = r.reshape(3, 3)
     return T
+
+
+def _slerp(R_a: np.ndarray, R_b: np.ndarray, s: float) -> np.ndarray:
+    """The rotation a fraction `s` (0 … 1) of the way from R_a to R_b along the shorter arc."""
+    qa, qb, q_err, q = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+    mujoco.mju_mat2Quat(qa, np.ascontiguousarray(R_a).ravel())
+    mujoco.mju_mat2Quat(qb, np.ascontiguousarray(R_b).ravel())
+    mujoco.mju_negQuat(q_err, qa)
+    mujoco.mju_mulQuat(q_err, qb, q_err)  # R_b R_aᵀ as a quaternion
+    rotvec = np.empty(3)
+    mujoco.mju_quat2Vel(rotvec, q_err, 1.0)  # shorter arc: |rotvec| ≤ π
+    q_step = np.empty(4)
+    angle = float(np.linalg.norm(rotvec))
+    if angle < 1e-12:
+        return np.array(R_a, dtype=float)
+    mujoco.mju_axisAngle2Quat(q_step, rotvec / angle, s * angle)
+    mujoco.mju_mulQuat(q, q_step, qa)
+    R = np.empty(9)
+    mujoco.mju_quat2Mat(R, q)
+    return R.reshape(3, 3)
 
 
 def _vec3(p: np.ndarray) -> tuple[float, float, float]:
@@ -555,8 +575,7 @@ class Executor:
             s = min(1.0, (t - setpoint.t) / duration)
             T_set = np.eye(4)
             T_set[:3, 3] = (1 - s) * start[:3, 3] + s * goal[:3, 3]
-            slerp = Slerp([0.0, 1.0], Rotation.from_matrix([start[:3, :3], goal[:3, :3]]))
-            T_set[:3, :3] = slerp([s]).as_matrix()[0]
+            T_set[:3, :3] = _slerp(start[:3, :3], goal[:3, :3], s)
             ok = True
             for _ in range(max(1, self._n_phys // n_sub)):
                 t_solve = time.perf_counter()

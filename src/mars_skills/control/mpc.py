@@ -34,6 +34,7 @@ drops it. `solver="ipopt"` is kept as a slower, independent cross-check.
 from __future__ import annotations
 
 import enum
+import functools
 import time
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -177,12 +178,87 @@ def _mat_to_quat(R: np.ndarray) -> np.ndarray:
     return quat
 
 
+_N_WEIGHTS = 5  # w_position, w_orientation, w_effort, w_terminal, w_velocity
+
+
+@functools.lru_cache(maxsize=32)
+def _solver(
+    N: int, dt: float, solver: MPCSolver, max_iterations: int, tolerance: float
+) -> ca.Function:
+    """The NLP and its solver for one structure, built once per process (tens of ms).
+
+    The weights, the start state and the goal are parameters and the bounds are inputs, so
+    skills that differ only in those share one compiled solver."""
+    xs = [ca.SX.sym(f"x{k}", _NX) for k in range(N + 1)]
+    us = [ca.SX.sym(f"u{k}", _NU) for k in range(N)]
+    par = ca.SX.sym("par", _NX + 3 + 4 + _N_WEIGHTS)  # x_0, p_goal, q_goal, weights
+    p_goal, q_goal = par[_NX : _NX + 3], par[_NX + 3 : _NX + 7]
+    w_position, w_orientation, w_effort, w_terminal, w_velocity = (
+        par[_NX + 7 + i] for i in range(_N_WEIGHTS)
+    )
+    q_goal_conj = ca.vertcat(q_goal[0], -q_goal[1:4])
+
+    def stage(x: Any) -> Any:
+        e_rot = _qmul(q_goal_conj, x[6:10])[1:4]
+        return (
+            w_position * ca.sumsqr(x[0:3] - p_goal)
+            + w_orientation * 4.0 * ca.sumsqr(e_rot)
+            + w_velocity * ca.sumsqr(x[3:6])
+        )
+
+    cost: Any = 0
+    g = [xs[0] - par[:_NX]]
+    for k in range(N):
+        x, u = xs[k], us[k]
+        a, half_phi = u[0:3], u[3:6] * (dt / 2)
+        dq = ca.vertcat(1, half_phi) / ca.sqrt(1 + ca.sumsqr(half_phi))
+        x_next = ca.vertcat(
+            x[0:3] + x[3:6] * dt + a * (dt * dt / 2), x[3:6] + a * dt, _qmul(dq, x[6:10])
+        )
+        g.append(xs[k + 1] - x_next)
+        cost += w_effort * ca.sumsqr(u)
+        cost += (w_terminal if k == N - 1 else 1.0) * stage(xs[k + 1])
+    z = ca.vertcat(*[ca.vertcat(xs[k], us[k]) for k in range(N)], xs[N])
+    nlp = {"x": z, "f": cost, "g": ca.vertcat(*g), "p": par}
+    opts: dict[str, Any] = {"expand": True, "print_time": False, "error_on_fail": False}
+    if solver == "fatrop":
+        opts |= {
+            "structure_detection": "auto",
+            "equality": [True] * (_NX * (N + 1)),
+            "fatrop": {"print_level": 0, "max_iter": max_iterations, "tol": tolerance},
+        }
+    else:
+        opts |= {
+            "ipopt": {
+                "print_level": 0,
+                "sb": "yes",
+                "max_iter": max_iterations,
+                "tol": tolerance,
+                "warm_start_init_point": "yes",
+                "mu_init": 1e-3,
+            }
+        }
+    return ca.nlpsol("pose_mpc", solver, nlp, opts)
+
+
 class PoseMPC:
-    """The TCP pose MPC; the NLP and its solver are built once here (tens of ms)."""
+    """The TCP pose MPC. Its solver comes from a per-process cache (see `_solver`); the
+    instance holds the bounds and the warm start."""
 
     def __init__(self, config: MPCConfig) -> None:
         self.config = config
-        self._solver = self._build(config)
+        self._solver = _solver(
+            config.horizon, config.dt_s, config.solver, config.max_iterations, config.tolerance
+        )
+        self._weights = np.array(
+            [
+                config.w_position,
+                config.w_orientation,
+                config.w_effort,
+                config.w_terminal,
+                config.w_velocity,
+            ]
+        )
         N = config.horizon
         lb_x = np.full((N + 1, _NX), -np.inf)
         ub_x = np.full((N + 1, _NX), np.inf)
@@ -192,58 +268,6 @@ class PoseMPC:
         lb_u, ub_u = np.tile(-u_max, (N, 1)), np.tile(u_max, (N, 1))
         self._lbz, self._ubz = self._pack(lb_x, lb_u), self._pack(ub_x, ub_u)
         self._z_prev: np.ndarray | None = None
-
-    # ------------------------------------------------------------------ construction
-    @staticmethod
-    def _build(c: MPCConfig) -> ca.Function:
-        N, dt = c.horizon, c.dt_s
-        xs = [ca.SX.sym(f"x{k}", _NX) for k in range(N + 1)]
-        us = [ca.SX.sym(f"u{k}", _NU) for k in range(N)]
-        par = ca.SX.sym("par", _NX + 3 + 4)  # x_0, p_goal, q_goal
-        p_goal, q_goal = par[_NX : _NX + 3], par[_NX + 3 :]
-        q_goal_conj = ca.vertcat(q_goal[0], -q_goal[1:4])
-
-        def stage(x: Any) -> Any:
-            e_rot = _qmul(q_goal_conj, x[6:10])[1:4]
-            return (
-                c.w_position * ca.sumsqr(x[0:3] - p_goal)
-                + c.w_orientation * 4.0 * ca.sumsqr(e_rot)
-                + c.w_velocity * ca.sumsqr(x[3:6])
-            )
-
-        cost: Any = 0
-        g = [xs[0] - par[:_NX]]
-        for k in range(N):
-            x, u = xs[k], us[k]
-            a, half_phi = u[0:3], u[3:6] * (dt / 2)
-            dq = ca.vertcat(1, half_phi) / ca.sqrt(1 + ca.sumsqr(half_phi))
-            x_next = ca.vertcat(
-                x[0:3] + x[3:6] * dt + a * (dt * dt / 2), x[3:6] + a * dt, _qmul(dq, x[6:10])
-            )
-            g.append(xs[k + 1] - x_next)
-            cost += c.w_effort * ca.sumsqr(u)
-            cost += (c.w_terminal if k == N - 1 else 1.0) * stage(xs[k + 1])
-        z = ca.vertcat(*[ca.vertcat(xs[k], us[k]) for k in range(N)], xs[N])
-        nlp = {"x": z, "f": cost, "g": ca.vertcat(*g), "p": par}
-        opts: dict[str, Any] = {"expand": True, "print_time": False, "error_on_fail": False}
-        if c.solver == "fatrop":
-            opts |= {
-                "structure_detection": "auto",
-                "equality": [True] * (_NX * (N + 1)),
-                "fatrop": {"print_level": 0, "max_iter": c.max_iterations, "tol": c.tolerance},
-            }
-        else:
-            opts |= {
-                "ipopt": {
-                    "print_level": 0,
-                    "sb": "yes",
-                    "max_iter": c.max_iterations,
-                    "tol": c.tolerance,
-                    "warm_start_init_point": "yes",
-                    "mu_init": 1e-3,
-                }
-            }
-        return ca.nlpsol("pose_mpc", c.solver, nlp, opts)
 
     def _pack(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """Interleave states (N+1, 10) and inputs (N, 6) as x_0, u_0, x_1, …, x_N."""
@@ -328,7 +352,7 @@ class PoseMPC:
         try:
             sol = self._solver(
                 x0=z_init,
-                p=np.concatenate([x0, p_goal, q_goal]),
+                p=np.concatenate([x0, p_goal, q_goal, self._weights]),
                 lbx=self._lbz,
                 ubx=self._ubz,
                 lbg=0.0,

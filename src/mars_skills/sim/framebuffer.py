@@ -3,6 +3,10 @@
 Two render passes per frame at most: a normal one for RGB, and one in MuJoCo's segmentation
 mode whose colour buffer encodes each pixel's geom and whose depth buffer is read in the same
 call (MuJoCo's own `Renderer` needs a third pass for depth). Public MuJoCo API only.
+
+No multisampling: MSAA would blend the id colours of neighbouring geoms at every edge (ids that
+belong to neither) and, in software GL, it doubles the cost of a colour pass (13 → 6 ms for
+320 × 240 on one core). The model's `visual/quality/offsamples` is ignored here.
 """
 
 from __future__ import annotations
@@ -24,7 +28,12 @@ class Framebuffer:
         self.model, self.width, self.height = model, width, height
         self._gl: Any = gl_context.GLContext(width, height)
         self._gl.make_current()
-        self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        samples = model.vis.quality.offsamples
+        model.vis.quality.offsamples = 0  # read when the context is made; restored below
+        try:
+            self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        finally:
+            model.vis.quality.offsamples = samples
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._con)
         self._con.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         self._scene = mujoco.MjvScene(model=model, maxgeom=4 * model.ngeom + 100)

@@ -79,6 +79,15 @@ class Cameras:
                 ) from None
         return self._renderers[key]
 
+    def open(self, cameras: Iterable[str]) -> None:
+        """Create the render contexts of `cameras` now (tens of ms each) rather than on the
+        first frame."""
+        for name in cameras:
+            if name not in self._specs:
+                raise UnknownNameError("camera", name, self._specs)
+            _, width, height = self._specs[name]
+            self._framebuffer(width, height)
+
     def render(self, camera: str, modes: Iterable[Mode] = MODES) -> CameraFrame:
         """Render one camera. Modes not asked for come back as empty arrays (or None)."""
         if camera not in self._specs:

@@ -54,6 +54,7 @@ class SimSession:
         for c in self.camera_names:
             if c not in self.cameras.names:
                 raise UnknownNameError("camera", c, self.cameras.names)
+        self.cameras.open(self.camera_names)  # GL contexts now, not inside the first skill
         seg = (
             make_segmenter("sim")
             if segmenter == "sim"

@@ -33,6 +33,14 @@ _WELD_REACH_M = 0.01  # weld mode attaches an object whose surface is this close
 SETTLE_S = 0.1  # simulated settling after a reset
 
 
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """A slice for consecutive indices (faster to read and write), else the index array."""
+    i = np.asarray(index)
+    if len(i) and np.array_equal(i, np.arange(i[0], i[0] + len(i))):
+        return slice(int(i[0]), int(i[0]) + len(i))
+    return i
+
+
 class World:
     """A scene with an arm. `World("calvin", robot="ur10e")`; call `reset(seed)` before use."""
 
@@ -124,6 +132,12 @@ class World:
         self.torque_max_nm = np.array(self.robot.torque_max_nm, dtype=float)
         self._tcp_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/tcp")
         self._kp = _HOLD_KP_PER_NM * self.torque_max_nm
+        self._kd_per_sqrt_m = 2.0 * _HOLD_ZETA * np.sqrt(self._kp)
+        self._arm_q, self._arm_v, self._arm_u = (
+            _as_slice(self._arm_qadr),
+            _as_slice(self._arm_vadr),
+            _as_slice(self._arm_act),
+        )
         if self.robot.gripper == "vacuum":
             self._vac_act = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "robot/vacuum")
             self._pad_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "robot/suction_pad")
@@ -234,18 +248,18 @@ class World:
         if self._torque_mode:
             tau = self._tau_cmd
         else:
+            # runs every physics step: slices, not index arrays, and no np.clip (each costs
+            # more than the arithmetic)
             d = self.data
-            q, qd = d.qpos[self._arm_qadr], d.qvel[self._arm_vadr]
+            q, qd = d.qpos[self._arm_q], d.qvel[self._arm_v]
             m_diag = d.M[self._arm_mdiag]  # joint-space inertia seen by each joint
-            kd = 2.0 * _HOLD_ZETA * np.sqrt(self._kp * m_diag)
+            kd = self._kd_per_sqrt_m * np.sqrt(m_diag)  # 2 ζ √(kp m)
             tau = (
-                self._kp * (self._q_hold - q)
-                + kd * (self._qd_hold - qd)
-                + d.qfrc_bias[self._arm_vadr]
+                self._kp * (self._q_hold - q) + kd * (self._qd_hold - qd) + d.qfrc_bias[self._arm_v]
             )
-            self._q_hold = self._q_hold + self._qd_hold * self.model.opt.timestep
-            tau = np.clip(tau, -self.torque_max_nm, self.torque_max_nm)
-        self.data.ctrl[self._arm_act] = tau
+            self._q_hold += self._qd_hold * self.model.opt.timestep
+            tau = np.minimum(np.maximum(tau, -self.torque_max_nm), self.torque_max_nm)
+        self.data.ctrl[self._arm_u] = tau
 
     def joint_positions(self) -> np.ndarray:
         return self.data.qpos[self._arm_qadr].copy()
@@ -470,13 +484,16 @@ class World:
         for ind, adr in zip(self.scene.indicators, self._driver_qadr, strict=True):
             pressed = bool(qpos[adr] > ind.threshold)
             was = self._driver_pressed.get(ind.name, pressed)
+            on_before = self._indicator_on[ind.name]
             if ind.mode == "level":
                 self._indicator_on[ind.name] = pressed
             elif pressed and not was and not initial:
-                self._indicator_on[ind.name] = not self._indicator_on[ind.name]
+                self._indicator_on[ind.name] = not on_before
             self._driver_pressed[ind.name] = pressed
-            rgba = ind.on_rgba if self._indicator_on[ind.name] else ind.off_rgba
-            self.model.geom_rgba[self._vis_geoms[ind.object]] = rgba
+            # this runs every physics step: write the colour only when the light changes
+            if initial or self._indicator_on[ind.name] != on_before:
+                rgba = ind.on_rgba if self._indicator_on[ind.name] else ind.off_rgba
+                self.model.geom_rgba[self._vis_geoms[ind.object]] = rgba
 
     # ------------------------------------------------------------------ ground truth
     def contacts(self) -> frozenset[frozenset[str]]:
