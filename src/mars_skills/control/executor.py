@@ -188,7 +188,7 @@ class Executor:
         )
         self._n_phys = max(1, round(self.config.control_dt_s / world.timestep_s))
         self._on_tick: Callable[[], None] | None = None
-        self._cached: tuple[float, SceneView] | None = None
+        self._cached: tuple[tuple[float, bytes], SceneView] | None = None
         self._mpcs: dict[MPCConfig, PoseMPC] = {}
 
     # ------------------------------------------------------------------ public
@@ -208,7 +208,7 @@ class Executor:
             out = self._run_mpc(skill, targets, p_grasp, t0)
         else:
             out = self._run_osc(skill, targets, p_grasp, t0)
-        self.world.hold_joints()
+        self.world.hold_joints(self._q_in_range())
         view1 = self._view()
         displacement = None
         if skill.target_object in view1.boxes:
@@ -252,13 +252,18 @@ class Executor:
         t0 = w.time_s
         while w.time_s - t0 < min(duration, timeout_s):
             s = min(1.0, (w.time_s - t0 + self.config.control_dt_s) / duration)
-            q_now = w.joint_positions()
+            q_now = self._q_in_range()
             target = q0 + s * (q1 - q0)
             w.hold_joints(q_now, (target - q_now) / self.config.control_dt_s)
             w.step(self._n_phys)
         w.hold_joints(q1)
         w.step(round(0.3 / w.timestep_s))
         return bool(np.max(np.abs(w.joint_positions() - q1)) < 0.05)
+
+    def _q_in_range(self) -> np.ndarray:
+        """The measured joints clipped into their range: MuJoCo's limits are soft, so a joint
+        can sit a hair outside, and a target there would command past the limit."""
+        return np.clip(self.world.joint_positions(), self.arm.q_min_rad, self.arm.q_max_rad)
 
     def _mpc(self, config: MPCConfig) -> PoseMPC:
         """One compiled solver per configuration (building one takes tens of ms)."""
@@ -269,8 +274,9 @@ class Executor:
         return mpc
 
     def _view(self) -> SceneView:
-        """The perceived scene now; perceived once per instant of sim time."""
-        t = self.world.time_s
+        """The perceived scene now; perceived once per instant and state of the world."""
+        # time alone repeats: the clock restarts at 0 after a reset
+        t = (self.world.time_s, self.world.data.qpos.tobytes())
         if self._cached is None or self._cached[0] != t:
             self._cached = (t, self.observe())
         return self._cached[1]
@@ -527,7 +533,7 @@ class Executor:
                     if plan.poses is None or plan.i != i:
                         plan.t, plan.poses, plan.i = t, np.asarray([T_now, goal]), i
             ref = _pose_at(np.asarray(plan.poses), hp.dt_s, t - plan.t + cfg.control_dt_s)
-            q_now = w.joint_positions()
+            q_now = self._q_in_range()
             step = self.ik.step(q_now, ref)
             # stream the step as a joint trajectory: from here to the IK target in one tick
             w.hold_joints(q_now, (step.q_rad - q_now) / cfg.control_dt_s)
@@ -572,12 +578,12 @@ class Executor:
             goal = targets[i]
             dist = float(np.linalg.norm(goal[:3, 3] - start[:3, 3]))
             duration = max(dist / hp.max_speed_m_s, _rot_angle(start[:3, :3], goal[:3, :3]), 1e-3)
-            s = min(1.0, (t - setpoint.t) / duration)
-            T_set = np.eye(4)
-            T_set[:3, 3] = (1 - s) * start[:3, 3] + s * goal[:3, 3]
-            T_set[:3, :3] = _slerp(start[:3, :3], goal[:3, :3], s)
             ok = True
             for _ in range(max(1, self._n_phys // n_sub)):
+                s = min(1.0, (w.time_s - setpoint.t) / duration)
+                T_set = np.eye(4)
+                T_set[:3, 3] = (1 - s) * start[:3, 3] + s * goal[:3, 3]
+                T_set[:3, :3] = _slerp(start[:3, :3], goal[:3, :3], s)
                 t_solve = time.perf_counter()
                 res = osc_torques(
                     self.arm,
@@ -592,10 +598,18 @@ class Executor:
                 solve_ms.append(1000 * (time.perf_counter() - t_solve))
                 if res.status == OSCStatus.INVALID_INPUT:
                     ok = False
-                    w.hold_joints()
+                    w.hold_joints(self._q_in_range())
                 else:
                     w.set_joint_torques(res.tau_nm)
                 w.step(n_sub)
+                # joint speeds peak between control ticks under torque control: watch every
+                # OSC period (the contact force is watched per tick); on a violation leave
+                # the tick at once, so the loop's check sees this state and stops the run
+                if (
+                    self.monitor.check(0.0, w.joint_positions(), w.joint_velocities(), 0.0)
+                    is not None
+                ):
+                    break
             return ok
 
         out = self._run_loop(skill, targets, p_grasp, t0, tick, hp.tolerance_m, hp.settle_s)

@@ -46,12 +46,13 @@ class SafetyEvent:
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    """Per-embodiment limits. TCP speeds in m/s, forces in N; OSC stiffness in 1/s² (per unit of
-    task-space inertia, see `OSCHyperparameters`)."""
+    """Per-embodiment limits. TCP speeds in m/s, forces in N, torques in N·m; OSC stiffness in
+    1/s² (per unit of task-space inertia, see `OSCHyperparameters`)."""
 
     max_tcp_speed_m_s: float
     max_tcp_accel_m_s2: float
     max_force_n: float
+    max_torque_nm: float
     max_stiffness_1_s2: float
     max_rot_stiffness_1_s2: float
     reach_m: float
@@ -62,10 +63,13 @@ class SafetyLimits:
 def safety_limits(robot: RobotSpec) -> SafetyLimits:
     """Limits from the arm's facts: speed from joint speeds × reach, force from payload."""
     speed = min(1.0, 0.8 * min(robot.qd_max_rad_s[:3]) * robot.reach_m)
+    force = robot.payload_kg * 9.81 * 1.5 + 50.0
     return SafetyLimits(
         max_tcp_speed_m_s=speed,
         max_tcp_accel_m_s2=4.0 * speed,
-        max_force_n=robot.payload_kg * 9.81 * 1.5 + 50.0,
+        max_force_n=force,
+        # the force at a 10 cm lever, and no more than half of what the weakest wrist joint has
+        max_torque_nm=min(0.1 * force, 0.5 * min(robot.torque_max_nm[3:])),
         max_stiffness_1_s2=2500.0,  # 1/s²: natural frequency up to 50 rad/s
         max_rot_stiffness_1_s2=2500.0,
         reach_m=robot.reach_m,
@@ -76,6 +80,13 @@ def check_skill_limits(skill: Skill, limits: SafetyLimits) -> list[SafetyEvent]:
     """Gains, forces and speeds of a skill against the embodiment's limits."""
     events: list[SafetyEvent] = []
     c = skill.controller
+    # the schema leaves vectors (gains, wrench) unbounded and accepts inf: a non-finite number
+    # would reach the controllers, whose constructors raise on it (or the solver fails)
+    numbers = {**c.hyperparameters.model_dump(), **c.inputs.model_dump(exclude={"waypoints"})}
+    for name, value in numbers.items():
+        values = np.ravel(np.asarray(value))
+        if values.dtype.kind == "f" and not np.all(np.isfinite(values)):
+            events.append(SafetyEvent("non_finite", f"{name} {values.tolist()} is not finite"))
     if isinstance(c, MPCController):
         hp = c.hyperparameters
         if hp.max_speed_m_s > limits.max_tcp_speed_m_s:
@@ -96,12 +107,32 @@ def check_skill_limits(skill: Skill, limits: SafetyLimits) -> list[SafetyEvent]:
             )
     elif isinstance(c, OSCController):
         hp2 = c.hyperparameters
+        gain = np.asarray(hp2.force_gain, dtype=float)
+        if np.any((gain < 0.0) | (gain > 1.0)):  # OSCGains accepts only [0, 1]
+            events.append(
+                SafetyEvent(
+                    "force", f"force_gain {list(hp2.force_gain)} must lie in [0, 1] on every axis"
+                )
+            )
+        if min(hp2.stiffness) < 0.0:  # negative feedback pushes away from the target
+            events.append(
+                SafetyEvent("stiffness", f"stiffness {list(hp2.stiffness)} must be ≥ 0 1/s²")
+            )
         force = float(np.linalg.norm(c.inputs.force_n))
         if force > limits.max_force_n:
             events.append(
                 SafetyEvent(
                     "force",
                     f"force_n magnitude {force:.1f} N exceeds the arm's {limits.max_force_n:.0f} N",
+                )
+            )
+        torque = float(np.linalg.norm(c.inputs.torque_nm))
+        if torque > limits.max_torque_nm:
+            events.append(
+                SafetyEvent(
+                    "force",
+                    f"torque_nm magnitude {torque:.1f} N·m exceeds the arm's "
+                    f"{limits.max_torque_nm:.1f} N·m",
                 )
             )
         if max(hp2.stiffness[:3]) > limits.max_stiffness_1_s2:
@@ -169,10 +200,17 @@ def check_targets(
 
 @dataclass
 class RuntimeMonitor:
-    """Checks each control tick; returns the first violation as a stop event."""
+    """Checks the arm's state (each control tick, and each torque period under OSC); returns
+    the first violation as a stop event."""
 
     robot: RobotSpec
     limits: SafetyLimits
+
+    def __post_init__(self) -> None:
+        margin = self.limits.joint_margin_rad
+        self._lo = np.asarray(self.robot.q_min_rad, dtype=float) - margin
+        self._hi = np.asarray(self.robot.q_max_rad, dtype=float) + margin
+        self._vmax = np.asarray(self.robot.qd_max_rad_s, dtype=float) * self.limits.velocity_margin
 
     def check(
         self, time_s: float, q: np.ndarray, qd: np.ndarray, contact_force_n: float
@@ -181,9 +219,7 @@ class RuntimeMonitor:
             np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and math.isfinite(contact_force_n)
         ):
             return SafetyEvent("non_finite", "the arm's state is not finite", time_s)
-        lo = np.asarray(self.robot.q_min_rad) - self.limits.joint_margin_rad
-        hi = np.asarray(self.robot.q_max_rad) + self.limits.joint_margin_rad
-        bad = np.flatnonzero((q < lo) | (q > hi))
+        bad = np.flatnonzero((q < self._lo) | (q > self._hi))
         if bad.size:
             j = int(bad[0])
             return SafetyEvent(
@@ -191,8 +227,7 @@ class RuntimeMonitor:
                 f"joint {j + 1} at {math.degrees(q[j]):.1f}° is outside its limits",
                 time_s,
             )
-        vmax = np.asarray(self.robot.qd_max_rad_s) * self.limits.velocity_margin
-        fast = np.flatnonzero(np.abs(qd) > vmax)
+        fast = np.flatnonzero(np.abs(qd) > self._vmax)
         if fast.size:
             j = int(fast[0])
             return SafetyEvent(
