@@ -8,12 +8,14 @@ from pathlib import Path
 import pytest
 
 from mars_skills.skill import (
+    FacingSide,
     Plan,
     Skill,
     SkillFileError,
     load_document,
     load_skill,
     parse_document,
+    parse_facing,
     skill_schema,
 )
 
@@ -124,3 +126,38 @@ def test_every_example_document_validates():
     for f in files:
         doc = load_document(f)
         assert isinstance(doc, Skill | Plan)
+
+
+@pytest.mark.parametrize("cand", ["facing", "facing+40", "facing-30/45", "facing+12.5/90", "front"])
+def test_facing_candidates_validate(cand):
+    skill = Skill.model_validate({**MINIMAL, "grasp_pose": {"candidate": cand, "pitch_deg": 7}})
+    assert skill.grasp_pose.candidate == cand
+    assert parse_document(skill.to_json()) == skill
+
+
+def test_parse_facing_reads_turn_and_step():
+    assert parse_facing("front") is None
+    assert parse_facing("facing") == FacingSide(0.0, 0.0)
+    assert parse_facing("facing+48/45") == FacingSide(48.0, 45.0)
+    assert parse_facing("facing-30") == FacingSide(-30.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("patch", "expected"),
+    [
+        ({"grasp_pose": {"candidate": "facing40"}}, "grasp_pose.candidate: grasp candidate"),
+        ({"grasp_pose": {"candidate": "facing+200"}}, "within ±180 degrees"),
+        ({"grasp_pose": {"candidate": "facing+10/270"}}, "at most 180 degrees"),
+        ({"grasp_pose": {"pitch_deg": 60}}, "grasp_pose.pitch_deg: Input should be less than"),
+    ],
+)
+def test_bad_facing_and_pitch_fields_give_one_clear_line(patch, expected):
+    with pytest.raises(SkillFileError) as e:
+        parse_document(json.dumps({**MINIMAL, **patch}), "bad.json")
+    assert any(expected in line for line in str(e.value).splitlines()), str(e.value)
+
+
+def test_schema_documents_the_facing_form_and_the_pitch():
+    grasp = skill_schema()["$defs"]["GraspChoice"]["properties"]  # type: ignore[index]
+    assert "facing" in grasp["candidate"]["description"]
+    assert "pitch_deg" in grasp

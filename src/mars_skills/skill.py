@@ -17,11 +17,20 @@ reports every bad field on one line each.
 from __future__ import annotations
 
 import json
+import re
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from mars_skills.errors import MarsError
 from mars_skills.scene.relation import Relation
@@ -36,11 +45,81 @@ class _Doc(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class GraspChoice(_Doc):
-    """Which of the target's grasp candidates to use, plus an offset in the grasp frame."""
+FACING = "facing"
+_FACING_RE = re.compile(r"^facing(?P<turn>[+-]\d+(?:\.\d+)?)?(?:/(?P<step>\d+(?:\.\d+)?))?$")
 
-    candidate: str = Field("top", description="grasp candidate name: top, left, right, front, ...")
+
+@dataclass(frozen=True)
+class FacingSide:
+    """A side grasp placed relative to the robot rather than to the perceived box yaw.
+
+    turn_deg: how far the grasp point goes around the object's vertical axis from the side
+    facing the robot's base, positive toward the robot's left (90 = the side facing the
+    robot's left, as seen from the base); step_deg: snap the face normal to the nearest of
+    the perceived box's face normals turned in steps of this angle (90: the box faces only;
+    45: also the diagonals, i.e. an octagonal object's faces; 0: no snapping, a round object).
+    """
+
+    turn_deg: float = 0.0
+    step_deg: float = 0.0
+
+
+def parse_facing(candidate: str) -> FacingSide | None:
+    """The `facing[±TURN][/STEP]` form of a grasp candidate ("facing", "facing+40/45");
+    None for any other name; ValueError for a malformed or out-of-range `facing` form."""
+    if not candidate.startswith(FACING):
+        return None
+    m = _FACING_RE.match(candidate)
+    if m is None:
+        raise ValueError(
+            f"grasp candidate {candidate!r}: write facing[+|-TURN][/STEP] in degrees, "
+            "e.g. 'facing', 'facing+40', 'facing-30/45'"
+        )
+    turn = float(m["turn"] or 0.0)
+    step = float(m["step"] or 0.0)
+    if abs(turn) > 180.0:
+        raise ValueError(f"grasp candidate {candidate!r}: the turn must be within ±180 degrees")
+    if step > 180.0:
+        raise ValueError(f"grasp candidate {candidate!r}: the step must be at most 180 degrees")
+    return FacingSide(turn, step)
+
+
+class GraspChoice(_Doc):
+    """Which of the target's grasp candidates to use, plus an offset in the grasp frame.
+
+    Besides the perceived candidates (top, front, left, right; back) a side grasp can be
+    placed relative to the robot: `facing` is the point of the object's side that faces the
+    robot's base (the horizontal line from the object's centre to the base), `facing+40` the
+    point 40 degrees further around the object toward the robot's left (`-40`: its right),
+    `facing+40/45` the same snapped to the nearest face of an object whose faces repeat every
+    45 degrees from the perceived box faces (an octagonal cup). The side's surface is taken
+    as the ellipse inscribed in the box footprint (exact for a round or octagonal object and
+    at a box's face centres); the approach is horizontal, toward the object's axis.
+    `pitch_deg` tilts a side grasp's approach downward (positive) about the grasp point, for
+    an arm that cannot hold its tool horizontal there; a suction cup seals only as far as its
+    lip follows the tilt, so keep it small.
+    """
+
+    candidate: str = Field(
+        "top",
+        description="grasp candidate name: top, front, left, right, back, or "
+        "facing[+|-TURN][/STEP] (degrees around the object from the side facing the robot, "
+        "+ toward the robot's left; STEP snaps to faces every STEP degrees from the box faces)",
+    )
     offset_m: Vec3 = (0.0, 0.0, 0.0)
+    pitch_deg: float = Field(
+        0.0,
+        ge=-45.0,
+        le=45.0,
+        description="side grasps: tilt the approach this far downward (degrees) about the "
+        "grasp point; 0 = horizontal",
+    )
+
+    @field_validator("candidate")
+    @classmethod
+    def _facing_form_is_well_formed(cls, v: str) -> str:
+        parse_facing(v)
+        return v
 
 
 class Waypoint(_Doc):

@@ -6,6 +6,14 @@ the grasp frame mean the same on every source of candidates (`canonical_grasp`):
 grasp y points up; for a top grasp y points to the robot's left. Candidates are computed from a
 node's box, seen from the robot: "top" approaches downward; "front" is the face turned towards
 the robot's base, "back" the opposite one; "left"/"right" the faces on the robot's left/right.
+
+"facing[±TURN][/STEP]" (`skill.parse_facing`) places a side grasp relative to the robot
+instead of the box yaw: the face normal starts at the horizontal direction from the object's
+centre to the robot's base, turns TURN degrees around the object toward the robot's left,
+then snaps to the nearest box face normal turned in steps of STEP degrees (none when 0). The
+point lies on the ellipse inscribed in the box footprint, at the box's mid-height; the approach
+is horizontal along the inward normal. A grasp choice's `pitch_deg` then tilts a side grasp's
+approach downward about the grasp point (`resolve_waypoints`).
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from mars_skills.errors import MarsError
-from mars_skills.skill import GraspChoice, OffsetFrame, Waypoint
+from mars_skills.skill import FacingSide, GraspChoice, OffsetFrame, Waypoint, parse_facing
 
 SIDES = ("top", "front", "back", "left", "right")
 
@@ -73,10 +81,44 @@ def canonical_grasp(T_world_grasp: np.ndarray, p_world_base: np.ndarray) -> np.n
     return T
 
 
+def _facing_frame(node: BoxNode, facing: FacingSide, p_world_base: np.ndarray) -> np.ndarray:
+    """T_world_grasp (4, 4) of a `facing` candidate (see the module docstring)."""
+    c = np.asarray(node.centroid_m, float)
+    half = np.asarray(node.extents_m, float) / 2.0
+    to_robot = np.asarray(p_world_base, float)[:3] - c
+    if math.hypot(to_robot[0], to_robot[1]) > 1e-6:
+        heading = math.atan2(to_robot[1], to_robot[0])
+    else:
+        heading = -math.pi / 2
+    # toward the robot's left: the robot looks along -to_robot, its left is z x (-to_robot),
+    # i.e. clockwise from to_robot seen from above
+    heading -= math.radians(facing.turn_deg)
+    if facing.step_deg > 0:
+        step = math.radians(facing.step_deg)
+        heading = node.yaw_rad + step * round((heading - node.yaw_rad) / step)
+    n = np.array([math.cos(heading), math.sin(heading), 0.0])
+    # distance along n to the ellipse inscribed in the footprint (box half extents hx, hy)
+    u = math.cos(heading - node.yaw_rad) / max(float(half[0]), 1e-9)
+    v = math.sin(heading - node.yaw_rad) / max(float(half[1]), 1e-9)
+    T = np.eye(4)
+    T[:3, :3] = _frame(-n, np.array([0.0, 0.0, 1.0]))
+    T[:3, 3] = c + n / math.hypot(u, v)
+    return canonical_grasp(T, p_world_base)
+
+
 def grasp_frame(node: BoxNode, candidate: str, p_world_base: np.ndarray) -> np.ndarray:
     """T_world_grasp (4, 4) of a box-derived candidate; TargetError for an unknown name."""
+    try:
+        facing = parse_facing(candidate)
+    except ValueError as e:
+        raise TargetError(str(e)) from None
+    if facing is not None:
+        return _facing_frame(node, facing, p_world_base)
     if candidate not in SIDES:
-        raise TargetError(f"unknown grasp candidate {candidate!r}; valid: {', '.join(SIDES)}")
+        raise TargetError(
+            f"unknown grasp candidate {candidate!r}; valid: {', '.join(SIDES)}, "
+            "or facing[+|-TURN][/STEP]"
+        )
     c = np.asarray(node.centroid_m, float)
     half = np.asarray(node.extents_m, float) / 2.0
     cy, sy = math.cos(node.yaw_rad), math.sin(node.yaw_rad)
@@ -136,6 +178,16 @@ def articulation_frame(axis_world: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
+def pitched(R_world_grasp: np.ndarray, pitch_deg: float) -> np.ndarray:
+    """A side grasp's orientation (3, 3) with its approach tilted `pitch_deg` downward;
+    TargetError for a nonzero pitch on a grasp that does not approach from the side."""
+    if pitch_deg == 0.0:
+        return R_world_grasp
+    if abs(R_world_grasp[2, 2]) >= 0.7 or R_world_grasp[2, 1] <= 0.0:
+        raise TargetError("pitch_deg applies to side grasps only (approach horizontal, y up)")
+    return R_world_grasp @ Rotation.from_euler("x", pitch_deg, degrees=True).as_matrix()
+
+
 def resolve_waypoints(
     waypoints: Sequence[Waypoint],
     grasp: GraspChoice,
@@ -146,12 +198,17 @@ def resolve_waypoints(
 ) -> list[np.ndarray]:
     """SE(3) TCP targets (4, 4) for each waypoint, in order.
 
-    The grasp choice's offset moves the grasp point in the grasp frame. Every target keeps the
-    grasp orientation turned by its `yaw_deg` about world z. Raises TargetError for a waypoint
-    that names an object the graph does not have.
+    The grasp choice's offset moves the grasp point in the grasp frame; its `pitch_deg` then
+    tilts a side grasp's approach downward about that point (a turn about the grasp x axis,
+    which is horizontal for a side grasp), and waypoint offsets in "grasp" use the tilted axes.
+    Every target keeps that orientation turned by its `yaw_deg` about world z. Raises
+    TargetError for a waypoint that names an object the graph does not have, or for a pitch on
+    a grasp that is not a side grasp.
     """
-    R_grasp = T_world_grasp[:3, :3]
-    p_grasp = T_world_grasp[:3, 3] + R_grasp @ np.asarray(grasp.offset_m, float)
+    # the offset is taken before the pitch (y stays up for a side grasp), so the grasp point
+    # is the same one the gripper latch measures from; the pitch only turns the orientation
+    p_grasp = T_world_grasp[:3, 3] + T_world_grasp[:3, :3] @ np.asarray(grasp.offset_m, float)
+    R_grasp = pitched(T_world_grasp[:3, :3], grasp.pitch_deg)
     frames = Frames(R_grasp, None if axis_world is None else articulation_frame(axis_world))
     out: list[np.ndarray] = []
     previous = np.asarray(p_world_tcp_start, float)
