@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from mars_skills.errors import MarsError
+from mars_skills.sim.framebuffer import one_render_thread
 
 REST_S = 0.5
 
@@ -130,7 +131,7 @@ def run(
     ]
     t0 = time.perf_counter()
     if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
+        with ProcessPoolExecutor(workers, initializer=one_render_thread) as pool:
             rows = list(pool.map(run_trial, *zip(*jobs, strict=True)))
     else:
         rows = [run_trial(*j) for j in jobs]

@@ -579,11 +579,15 @@ class Executor:
             dist = float(np.linalg.norm(goal[:3, 3] - start[:3, 3]))
             duration = max(dist / hp.max_speed_m_s, _rot_angle(start[:3, :3], goal[:3, :3]), 1e-3)
             ok = True
+            # the setpoint moves once per control tick: moving it every torque period too
+            # made the ur10e's grasps of blocks in the drawer end on the contact-force stop
+            # (4 of 10 seeds; cause not pinned down). The speed pulses its steps excite are
+            # watched every torque period below
+            s = min(1.0, (t - setpoint.t) / duration)
+            T_set = np.eye(4)
+            T_set[:3, 3] = (1 - s) * start[:3, 3] + s * goal[:3, 3]
+            T_set[:3, :3] = _slerp(start[:3, :3], goal[:3, :3], s)
             for _ in range(max(1, self._n_phys // n_sub)):
-                s = min(1.0, (w.time_s - setpoint.t) / duration)
-                T_set = np.eye(4)
-                T_set[:3, 3] = (1 - s) * start[:3, 3] + s * goal[:3, 3]
-                T_set[:3, :3] = _slerp(start[:3, :3], goal[:3, :3], s)
                 t_solve = time.perf_counter()
                 res = osc_torques(
                     self.arm,

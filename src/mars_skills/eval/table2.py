@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mars_skills.sim.framebuffer import one_render_thread
+
 VARIANTS = ("mars", "no_monitor", "no_memory", "planner_only")
 
 
@@ -113,7 +115,7 @@ def run(
     jobs = [(r, v, s, trials, max_skills) for r in rows for v in variants for s in seeds]
     t0 = time.perf_counter()
     if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
+        with ProcessPoolExecutor(workers, initializer=one_render_thread) as pool:
             cells = list(pool.map(run_one, *zip(*jobs, strict=True)))
     else:
         cells = [run_one(*j) for j in jobs]

@@ -11,10 +11,18 @@ belong to neither) and, in software GL, it doubles the cost of a colour pass (13
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import mujoco
 import numpy as np
+
+
+def one_render_thread() -> None:
+    """Use one thread for software rendering in this process (Mesa llvmpipe starts one per
+    core by default). Call before the first render context is made — e.g. as the initializer
+    of a process pool, whose workers would otherwise contend for every core while rendering."""
+    os.environ.setdefault("LP_NUM_THREADS", "1")
 
 
 class Framebuffer:
