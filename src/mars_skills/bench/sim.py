@@ -24,6 +24,15 @@ def _physics(world: World, sim_seconds: float) -> dict[str, float]:
     return {"steps_per_s": n / wall, "real_time_factor": n * world.timestep_s / wall}
 
 
+def physics_real_time_factor(
+    scene: str = "calvin", robot: str = "ur10e", sim_seconds: float = 2.0
+) -> float:
+    """This machine's speed right now: the physics-only real-time factor of one scene. Other
+    benchmarks print it beside their timings, which on a shared or throttled machine can
+    vary by tens of percent between runs."""
+    return _physics(World(scene, robot=robot), sim_seconds)["real_time_factor"]
+
+
 def _world_step(world: World, sim_seconds: float) -> dict[str, float]:
     """`World.step`: physics plus the joint-hold law and indicator logic in Python."""
     world.reset(0)

@@ -129,6 +129,9 @@ def run(
         if not robots or r in robots
         for s in range(trials)
     ]
+    from mars_skills.bench.sim import physics_real_time_factor
+
+    physics_before = physics_real_time_factor()
     t0 = time.perf_counter()
     if workers > 1:
         with ProcessPoolExecutor(workers, initializer=one_render_thread) as pool:
@@ -161,6 +164,9 @@ def run(
         "benchmark": "skills",
         "trials": trials,
         "wall_s": time.perf_counter() - t0,
+        # the machine's physics-only real-time factor (calvin, ur10e) before and after: compare
+        # real_time_factor figures between runs relative to it
+        "physics_only_rtf": {"before": physics_before, "after": physics_real_time_factor()},
         "summary": summary,
         "rows": rows,
     }

@@ -181,3 +181,9 @@ def bench_skills(
             f"{rtf:.1f}×" if rtf else "-",
         )
     out.print(t)
+    cal = result["physics_only_rtf"]
+    out.print(
+        f"RTF: sim seconds / wall seconds of executing the document on one process. This "
+        f"machine's physics alone ran {cal['before']:.0f}× (before) and {cal['after']:.0f}× "
+        "(after) real time."
+    )
