@@ -68,6 +68,28 @@ def test_sim_graph_matches_the_truth_on_a_fresh_calvin_scene(calvin) -> None:
     assert SceneGraph.from_json(g.to_json()) == g
 
 
+def test_without_colour_images_lights_are_unknown_not_off(calvin) -> None:
+    world, cams = calvin
+    world.reset(3)
+    world.set_indicator("led", True)
+    world.set_indicator("lightbulb", False)
+    full = cams.observe(cameras=STATIC)
+    depth_only = cams.observe(cameras=STATIC, modes=("depth", "segmentation"))
+    one_colour = dataclasses.replace(
+        depth_only, frames={**depth_only.frames, "front": full.frames["front"]}
+    )
+    _, g_full = perceive(world, full)
+    _, g_none = perceive(world, depth_only)
+    _, g_one = perceive(world, one_colour)
+    assert g_full.holds(R("led", "is_on")) and g_full.holds(R("lightbulb", "is_off"))
+    assert g_none.node("led").light is None and g_none.node("lightbulb").light is None
+    assert not {r.predicate for r in g_none.relations} & {"is_on", "is_off"}
+    # everything else is perceived as with colour
+    no_lights = {r for r in g_full.relations if r.predicate not in ("is_on", "is_off")}
+    assert set(g_none.relations) == no_lights
+    assert g_one.holds(R("led", "is_on")) and g_one.holds(R("lightbulb", "is_off"))
+
+
 def test_held_object_is_gripped_and_no_longer_on_the_table(tabletop) -> None:
     world, cams = tabletop
     world.reset(0)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import mujoco
@@ -48,7 +48,15 @@ from mars_skills.scene.relation import Relation
 from mars_skills.sim.world import World
 from mars_skills.skill import MPCController, OSCController, Skill
 
-Observe = Callable[[], SceneView]
+Observe = Callable[[bool], SceneView]
+"""observe(colour) → the perceived scene now; with colour=False the source may skip colour
+images, so the view has no light states (is_on / is_off) but is cheaper to perceive."""
+
+LIGHT_PREDICATES = frozenset({"is_on", "is_off"})
+
+
+def _needs_colour(relations: Sequence[Relation]) -> bool:
+    return any(r.predicate in LIGHT_PREDICATES for r in relations)
 
 
 @dataclass(frozen=True)
@@ -188,7 +196,7 @@ class Executor:
         )
         self._n_phys = max(1, round(self.config.control_dt_s / world.timestep_s))
         self._on_tick: Callable[[], None] | None = None
-        self._cached: tuple[tuple[float, bytes], SceneView] | None = None
+        self._cached: tuple[tuple[float, bytes], bool, SceneView] | None = None
         self._mpcs: dict[MPCConfig, PoseMPC] = {}
 
     # ------------------------------------------------------------------ public
@@ -199,7 +207,7 @@ class Executor:
         self._on_tick = on_tick
         wall0 = time.perf_counter()
         t0 = self.world.time_s
-        view0 = self._view()
+        view0 = self._view(colour=_needs_colour(skill.preconditions))
         pre = self._prepare(skill, view0)
         if isinstance(pre, ExecutionReport):
             return pre
@@ -209,7 +217,7 @@ class Executor:
         else:
             out = self._run_osc(skill, targets, p_grasp, t0)
         self.world.hold_joints(self._q_in_range())
-        view1 = self._view()
+        view1 = self._view(colour=False)  # boxes only (the target's displacement)
         displacement = None
         if skill.target_object in view1.boxes:
             moved = view1.boxes[skill.target_object].centroid_m - target_centroid0
@@ -273,13 +281,16 @@ class Executor:
         mpc.reset()
         return mpc
 
-    def _view(self) -> SceneView:
-        """The perceived scene now; perceived once per instant and state of the world."""
+    def _view(self, colour: bool = True) -> SceneView:
+        """The perceived scene now, perceived once per instant and state of the world (and
+        again only if colour is asked for and the last view had none). Colour costs a render
+        pass per camera and is needed only for light states."""
         # time alone repeats: the clock restarts at 0 after a reset
-        t = (self.world.time_s, self.world.data.qpos.tobytes())
-        if self._cached is None or self._cached[0] != t:
-            self._cached = (t, self.observe())
-        return self._cached[1]
+        key = (self.world.time_s, self.world.data.qpos.tobytes())
+        c = self._cached
+        if c is None or c[0] != key or (colour and not c[1]):
+            self._cached = c = (key, colour, self.observe(colour))
+        return c[2]
 
     # ------------------------------------------------------------------ shield
     def _refuse(
@@ -403,7 +414,9 @@ class Executor:
         latch = GripperLatch(skill.gripper_policy)
         closed = latch.initial_closed()
         w.set_gripper_closed(closed)
-        ref_point = self._reference_point(skill, targets, p_grasp, self._view())
+        ref_point = self._reference_point(skill, targets, p_grasp, self._view(colour=False))
+        rule = skill.termination
+        rule_colour = _needs_colour((*rule.required, *rule.forbidden))
         p, R = w.tcp_pose()
         out = _Outcome("timeout", "", _Trace(p_start=p.copy(), p_last=p.copy()), 0, [])
         i, settle_since, next_check = 0, None, t0 + cfg.check_period_s
@@ -470,7 +483,9 @@ class Executor:
             done = i >= len(targets)
             if has_rule and (done or w.time_s >= next_check):
                 next_check = w.time_s + cfg.check_period_s
-                verdict = check_termination(skill.termination, self._view().relations)
+                verdict = check_termination(
+                    skill.termination, self._view(colour=rule_colour).relations
+                )
                 out.missing, out.violated = verdict.missing, verdict.violated
                 if verdict.terminate:
                     return end("terminated", "the termination rule holds")

@@ -193,6 +193,7 @@ class Perception:
         clock.lap("lift")
         cams = [obs.frames[c] for c in cam_names]
         cam_pos = np.array([f.T_world_camera[:3, 3] for f in cams]).reshape(-1, 3)
+        colour = np.array([f.rgb.size > 0 for f in cams], dtype=bool)  # per camera
         seen: list[_Seen] = []
         t_art = 0.0
         for key in sorted(seg.segments):
@@ -203,7 +204,7 @@ class Perception:
             mo = self.map.objects.get(info.object_name or "")
             if mo is not None and not mo.free:
                 t0 = time.perf_counter()
-                seen.append(self._fixture(mo, lifted, idx, cam_pos, n, per_cam))
+                seen.append(self._fixture(mo, lifted, idx, cam_pos, n, per_cam, colour))
                 t_art += time.perf_counter() - t0
             elif idx is not None:
                 view = view_direction_xy(lifted.p_world_m[idx], lifted, idx, cams)
@@ -273,8 +274,10 @@ class Perception:
         cam_pos: np.ndarray,
         n: int,
         per_cam: dict[int, int],
+        colour: np.ndarray,
     ) -> _Seen:
-        """A fixture of the map, at its estimated articulation, with its light state."""
+        """A fixture of the map, at its estimated articulation, with its light state (from
+        the cameras with colour images, `colour` (n_cameras,) bool; none without any)."""
         box, parts = mo.rest_box, mo.rest_parts
         state = light = None
         if mo.articulation is not None and idx is not None:
@@ -283,7 +286,8 @@ class Perception:
             if state is not None:
                 box, parts = mo.geometry_at(mo.articulation.T_world_part(state.value))
         if mo.light is not None and idx is not None:
-            light = estimate_light(mo.light, lifted.rgb[idx])
+            lit = idx[colour[lifted.camera[idx]]]
+            light = estimate_light(mo.light, lifted.rgb[lit]) if len(lit) else None
         shape = NodeShape("", box, parts, False, mo.subject)
         return _Seen(
             mo.name,

@@ -66,7 +66,9 @@ class SimSession:
             self.world.scene, self.world.robot, self.world.T_world_base, seg
         )
         self.graph_source: GraphSource = graph
-        needs_rgb = segmenter != "sim" or bool(self.world.scene.indicators)
+        # the geometric segmenter needs colour in every frame; the sim one only for lights
+        self._needs_rgb_always = segmenter != "sim"
+        needs_rgb = self._needs_rgb_always or bool(self.world.scene.indicators)
         self._modes: tuple[Mode, ...] = MODES if needs_rgb else ("depth", "segmentation")
         self.executor = Executor(self.world, self.view, executor)
         self.frame_hook: Callable[[], None] | None = None
@@ -93,21 +95,26 @@ class SimSession:
             self.world.step(round(0.2 / self.world.timestep_s))
         self.perception.reset()
 
-    def observe(self, cameras: tuple[str, ...] | None = None) -> Observation:
+    def observe(self, cameras: tuple[str, ...] | None = None, colour: bool = True) -> Observation:
         """RGB-D (+ segmentation in simulation) of the session's cameras and proprioception.
 
-        With the sim segmenter in a scene without lights, colour is not needed to build the
-        graph, so only depth and segmentation are rendered (a third of the render time)."""
-        return self.cameras.observe(cameras or self.camera_names, self._modes)
+        With the sim segmenter, colour is needed only for light states: in a scene without
+        lights, or with `colour=False`, only depth and segmentation are rendered (a colour pass
+        per camera less)."""
+        modes = self._modes
+        if not colour and not self._needs_rgb_always:
+            modes = tuple(m for m in modes if m != "rgb")
+        return self.cameras.observe(cameras or self.camera_names, modes)
 
-    def graph(self) -> SceneGraph:
-        """The scene graph now: perceived (default) or from ground truth (debugging only)."""
+    def graph(self, colour: bool = True) -> SceneGraph:
+        """The scene graph now: perceived (default) or from ground truth (debugging only).
+        `colour=False` may leave out light states (see `observe`)."""
         if self.graph_source == "truth":
             return truth_of_world(self.world)
-        return self.perception.update(self.observe())
+        return self.perception.update(self.observe(colour=colour))
 
-    def view(self) -> SceneView:
-        return view_of(self.graph())
+    def view(self, colour: bool = True) -> SceneView:
+        return view_of(self.graph(colour))
 
     def run(self, doc: Skill | Plan) -> list[ExecutionReport]:
         """Execute a skill, or a plan's skills in order until one does not succeed."""
