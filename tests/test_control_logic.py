@@ -221,9 +221,9 @@ def test_runtime_monitor_stops_on_each_violation():
 def test_setpoint_slerp_matches_scipy(seed, s):
     from scipy.spatial.transform import Rotation, Slerp
 
-    from mars_skills.control.executor import _slerp
+    from mars_skills.control.se3 import slerp
 
     R_a, R_b = Rotation.random(2, random_state=seed).as_matrix()
     expected = Slerp([0.0, 1.0], Rotation.from_matrix([R_a, R_b]))([s]).as_matrix()[0]
-    np.testing.assert_allclose(_slerp(R_a, R_b, s), expected, atol=1e-9)
-    np.testing.assert_allclose(_slerp(R_a, R_a, s), R_a, atol=1e-12)
+    np.testing.assert_allclose(slerp(R_a, R_b, s), expected, atol=1e-9)
+    np.testing.assert_allclose(slerp(R_a, R_a, s), R_a, atol=1e-12)

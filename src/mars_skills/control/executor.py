@@ -17,7 +17,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -35,6 +34,7 @@ from mars_skills.control.safety import (
     safety_limits,
 )
 from mars_skills.control.scene_view import Box, SceneView
+from mars_skills.control.se3 import pose_at, rotation_angle, slerp
 from mars_skills.control.targets import (
     TargetError,
     articulation_frame,
@@ -117,51 +117,8 @@ class _Plan:
 Tick = Callable[[int, np.ndarray, np.ndarray, np.ndarray], bool]
 
 
-def _pose_at(poses: np.ndarray, dt_s: float, t_s: float) -> np.ndarray:
-    """The pose at time `t_s` along knots `poses` (K, 4, 4) spaced `dt_s` apart (0 = first):
-    linear in position, normalized quaternion interpolation in rotation (knots are close);
-    held at the last knot."""
-    x = min(max(t_s / dt_s, 0.0), len(poses) - 1.0)
-    j = min(int(x), len(poses) - 2)
-    a = x - j
-    T = np.eye(4)
-    T[:3, 3] = (1 - a) * poses[j, :3, 3] + a * poses[j + 1, :3, 3]
-    q0, q1, r = np.zeros(4), np.zeros(4), np.zeros(9)
-    mujoco.mju_mat2Quat(q0, poses[j, :3, :3].ravel())
-    mujoco.mju_mat2Quat(q1, poses[j + 1, :3, :3].ravel())
-    q = (1 - a) * q0 + a * (q1 if q0 @ q1 >= 0 else -q1)
-    mujoco.mju_quat2Mat(r, q / np.linalg.norm(q))
-    T[:3, :3] = r.reshape(3, 3)
-    return T
-
-
-def _slerp(R_a: np.ndarray, R_b: np.ndarray, s: float) -> np.ndarray:
-    """The rotation a fraction `s` (0 … 1) of the way from R_a to R_b along the shorter arc."""
-    qa, qb, q_err, q = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
-    mujoco.mju_mat2Quat(qa, np.ascontiguousarray(R_a).ravel())
-    mujoco.mju_mat2Quat(qb, np.ascontiguousarray(R_b).ravel())
-    mujoco.mju_negQuat(q_err, qa)
-    mujoco.mju_mulQuat(q_err, qb, q_err)  # R_b R_aᵀ as a quaternion
-    rotvec = np.empty(3)
-    mujoco.mju_quat2Vel(rotvec, q_err, 1.0)  # shorter arc: |rotvec| ≤ π
-    q_step = np.empty(4)
-    angle = float(np.linalg.norm(rotvec))
-    if angle < 1e-12:
-        return np.array(R_a, dtype=float)
-    mujoco.mju_axisAngle2Quat(q_step, rotvec / angle, s * angle)
-    mujoco.mju_mulQuat(q, q_step, qa)
-    R = np.empty(9)
-    mujoco.mju_quat2Mat(R, q)
-    return R.reshape(3, 3)
-
-
 def _vec3(p: np.ndarray) -> tuple[float, float, float]:
     return (round(float(p[0]), 4), round(float(p[1]), 4), round(float(p[2]), 4))
-
-
-def _rot_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
-    c = (np.trace(R_a.T @ R_b) - 1.0) / 2.0
-    return float(math.acos(max(-1.0, min(1.0, c))))
 
 
 class Executor:
@@ -197,7 +154,6 @@ class Executor:
         self._n_phys = max(1, round(self.config.control_dt_s / world.timestep_s))
         self._on_tick: Callable[[], None] | None = None
         self._cached: tuple[tuple[float, bytes], bool, SceneView] | None = None
-        self._mpcs: dict[MPCConfig, PoseMPC] = {}
 
     # ------------------------------------------------------------------ public
     def run(self, skill: Skill, on_tick: Callable[[], None] | None = None) -> ExecutionReport:
@@ -272,14 +228,6 @@ class Executor:
         """The measured joints clipped into their range: MuJoCo's limits are soft, so a joint
         can sit a hair outside, and a target there would command past the limit."""
         return np.clip(self.world.joint_positions(), self.arm.q_min_rad, self.arm.q_max_rad)
-
-    def _mpc(self, config: MPCConfig) -> PoseMPC:
-        """One compiled solver per configuration (building one takes tens of ms)."""
-        if config not in self._mpcs:
-            self._mpcs[config] = PoseMPC(config)
-        mpc = self._mpcs[config]
-        mpc.reset()
-        return mpc
 
     def _view(self, colour: bool = True) -> SceneView:
         """The perceived scene now, perceived once per instant and state of the world (and
@@ -467,7 +415,7 @@ class Executor:
                 tol = waypoints[i].tolerance_m or tolerance_m
                 near = (
                     np.linalg.norm(p2 - goal[:3, 3]) < tol
-                    and _rot_angle(R2, goal[:3, :3]) < cfg.orientation_tolerance_rad
+                    and rotation_angle(R2, goal[:3, :3]) < cfg.orientation_tolerance_rad
                 )
                 # a guarded move: a grasp waypoint is done once the gripper holds something
                 if closed and waypoints[i].reference == "grasp" and w.gripper_state().holding:
@@ -507,10 +455,11 @@ class Executor:
         hp = c.hyperparameters
         lo = self.p_world_shoulder - self.limits.reach_m
         hi = self.p_world_shoulder + self.limits.reach_m
-        # floor of the workspace just under the lowest target, on a 5 cm grid so skills share
-        # one compiled solver
+        # floor of the workspace just under the lowest target, on a 5 cm grid (once needed
+        # to share compiled solvers; bounds are solver inputs now, the grid is kept because
+        # the reference skills were measured with it)
         lo[2] = math.floor((min(T[2, 3] for T in targets) - 0.05) / 0.05) * 0.05
-        mpc = self._mpc(
+        mpc = PoseMPC(  # its compiled solver is cached per process (see control/mpc.py)
             MPCConfig(
                 horizon=hp.horizon,
                 dt_s=hp.dt_s,
@@ -547,7 +496,7 @@ class Executor:
                     ok = False
                     if plan.poses is None or plan.i != i:
                         plan.t, plan.poses, plan.i = t, np.asarray([T_now, goal]), i
-            ref = _pose_at(np.asarray(plan.poses), hp.dt_s, t - plan.t + cfg.control_dt_s)
+            ref = pose_at(np.asarray(plan.poses), hp.dt_s, t - plan.t + cfg.control_dt_s)
             q_now = self._q_in_range()
             step = self.ik.step(q_now, ref)
             # stream the step as a joint trajectory: from here to the IK target in one tick
@@ -592,7 +541,9 @@ class Executor:
             start = np.asarray(setpoint.poses)
             goal = targets[i]
             dist = float(np.linalg.norm(goal[:3, 3] - start[:3, 3]))
-            duration = max(dist / hp.max_speed_m_s, _rot_angle(start[:3, :3], goal[:3, :3]), 1e-3)
+            duration = max(
+                dist / hp.max_speed_m_s, rotation_angle(start[:3, :3], goal[:3, :3]), 1e-3
+            )
             ok = True
             # the setpoint moves once per control tick: moving it every torque period too
             # made the ur10e's grasps of blocks in the drawer end on the contact-force stop
@@ -601,7 +552,7 @@ class Executor:
             s = min(1.0, (t - setpoint.t) / duration)
             T_set = np.eye(4)
             T_set[:3, 3] = (1 - s) * start[:3, 3] + s * goal[:3, 3]
-            T_set[:3, :3] = _slerp(start[:3, :3], goal[:3, :3], s)
+            T_set[:3, :3] = slerp(start[:3, :3], goal[:3, :3], s)
             for _ in range(max(1, self._n_phys // n_sub)):
                 t_solve = time.perf_counter()
                 res = osc_torques(

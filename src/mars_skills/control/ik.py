@@ -17,6 +17,7 @@ import mink
 import numpy as np
 
 from mars_skills.control.arm_model import N_ARM, ArmModel
+from mars_skills.control.se3 import rotation_angle
 from mars_skills.robots import JOINT_NAMES, TCP_SITE
 
 _QP_SOLVER = "daqp"
@@ -76,12 +77,6 @@ class IKResult:
     iterations: int
 
 
-def _rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
-    """Angle (rad, 0 … π) of the rotation between two (3, 3) rotation matrices."""
-    c = (np.trace(R_a.T @ R_b) - 1.0) / 2.0
-    return float(np.arccos(np.clip(c, -1.0, 1.0)))
-
-
 class ArmIK:
     """Velocity-limited differential IK for one arm; not thread-safe (one mink configuration).
 
@@ -115,7 +110,7 @@ class ArmIK:
         p = d.site_xpos[self._site]
         R = d.site_xmat[self._site].reshape(3, 3)
         pos_err = float(np.linalg.norm(T_world_target[:3, 3] - p))
-        return pos_err, _rotation_angle(R, T_world_target[:3, :3])
+        return pos_err, rotation_angle(R, T_world_target[:3, :3])
 
     def _within(self, errors: tuple[float, float]) -> bool:
         return (

@@ -27,10 +27,10 @@ import enum
 import functools
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from mars_skills.control.arm_model import N_ARM, ArmModel
+from mars_skills.control.se3 import rotation_vector
 
 Vec6 = tuple[float, float, float, float, float, float]
 
@@ -117,14 +117,7 @@ def pose_error(T_world_tcp: np.ndarray, T_world_target: np.ndarray) -> np.ndarra
     """(6,) (p_target − p [m], rotation vector of R_target Rᵀ [rad], world frame, |·| ≤ π)."""
     e = np.empty(6)
     e[:3] = T_world_target[:3, 3] - T_world_tcp[:3, 3]
-    q_tcp, q_target, q_err = np.empty(4), np.empty(4), np.empty(4)
-    mujoco.mju_mat2Quat(q_tcp, np.ascontiguousarray(T_world_tcp[:3, :3]).ravel())
-    mujoco.mju_mat2Quat(q_target, np.ascontiguousarray(T_world_target[:3, :3]).ravel())
-    mujoco.mju_negQuat(q_tcp, q_tcp)
-    mujoco.mju_mulQuat(q_err, q_target, q_tcp)
-    rot = np.empty(3)
-    mujoco.mju_quat2Vel(rot, q_err, 1.0)
-    e[3:] = rot
+    e[3:] = rotation_vector(T_world_tcp[:3, :3], T_world_target[:3, :3])
     return e
 
 
