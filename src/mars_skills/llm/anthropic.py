@@ -17,10 +17,9 @@ from typing import Any
 
 from mars_skills.llm.http import (
     Backoff,
-    JSONTransport,
     check_base_url,
+    keyed_transport,
     post_metered,
-    resolve_api_key,
 )
 from mars_skills.llm.messages import (
     AssistantMessage,
@@ -167,21 +166,15 @@ class AnthropicClient:
         self.model, self.budget = model, budget
         url = check_base_url(base_url, self.provider, "https://api.anthropic.com")
         self.base_url = url.removesuffix("/v1")  # the path below adds it
-        self._key = resolve_api_key(
+        self._key, self._transport = keyed_transport(
+            self.provider,
+            self.base_url,
             api_key,
             ENV_KEY,
             required=not is_loopback_url(self.base_url),
-            provider=self.provider,
-            base_url=self.base_url,
-        )
-        secret = self._key.get_secret_value() if self._key else ""
-        self._transport = JSONTransport(
-            label=self.provider,
             timeout_s=timeout_s,
             max_retries=max_retries,
             backoff=backoff,
-            secrets=(secret,),
-            auth_hint=f"check {ENV_KEY} (or api_key)",
         )
 
     def __repr__(self) -> str:

@@ -324,6 +324,31 @@ def _retry_after_s(headers: Any) -> float | None:
     return max(0.0, (when - datetime.now(UTC)).total_seconds())
 
 
+def keyed_transport(
+    provider: str,
+    base_url: str,
+    api_key: str | None,
+    env_var: str,
+    *,
+    required: bool,
+    timeout_s: float,
+    max_retries: int,
+    backoff: Backoff | None,
+) -> tuple[SecretStr | None, JSONTransport]:
+    """A client's key (see `resolve_api_key`) and its transport, which redacts that key from
+    every message and points 401/403 errors at `env_var`."""
+    key = resolve_api_key(api_key, env_var, required=required, provider=provider, base_url=base_url)
+    transport = JSONTransport(
+        label=provider,
+        timeout_s=timeout_s,
+        max_retries=max_retries,
+        backoff=backoff,
+        secrets=(key.get_secret_value() if key else "",),
+        auth_hint=f"check {env_var} (or api_key)",
+    )
+    return key, transport
+
+
 def post_metered(
     transport: JSONTransport,
     url: str,

@@ -22,10 +22,9 @@ from urllib.parse import urlsplit
 
 from mars_skills.llm.http import (
     Backoff,
-    JSONTransport,
     check_base_url,
+    keyed_transport,
     post_metered,
-    resolve_api_key,
 )
 from mars_skills.llm.messages import (
     AssistantMessage,
@@ -190,21 +189,15 @@ class OpenAICompatClient:
             raise ValueError("model must be a non-empty model name, e.g. gpt-4o")
         self.model, self.json_mode, self.budget = model, json_mode, budget
         self.base_url = check_base_url(base_url, self.provider, "http://localhost:11434/v1")
-        self._key = resolve_api_key(
+        self._key, self._transport = keyed_transport(
+            self.provider,
+            self.base_url,
             api_key,
             ENV_KEY,
             required=_key_required(self.base_url),
-            provider=self.provider,
-            base_url=self.base_url,
-        )
-        secret = self._key.get_secret_value() if self._key else ""
-        self._transport = JSONTransport(
-            label=self.provider,
             timeout_s=timeout_s,
             max_retries=max_retries,
             backoff=backoff,
-            secrets=(secret,),
-            auth_hint=f"check {ENV_KEY} (or api_key)",
         )
 
     def __repr__(self) -> str:
