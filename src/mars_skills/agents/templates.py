@@ -5,10 +5,13 @@ monitor then explores their inputs and hyperparameters.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+import numpy as np
+
 from mars_skills.agents.intent import Intent
-from mars_skills.scene.graph import SceneGraph
+from mars_skills.scene.graph import ObjectNode, SceneGraph
 from mars_skills.skill import Provenance, Skill
 
 LIFT_M = 0.15
@@ -128,15 +131,19 @@ def place(
         "candidate": _grasp_choice(graph, intent.target, ("top",)),
         "offset_m": [0, 0, 0],
     }
+    # a side grasp's tool points sideways: carry it round the base, turned as the bearing of
+    # the held object from the base turns from here to the destination, so the arm arrives in
+    # about the posture it picked in
+    yaw = 0.0 if grasp["candidate"] == "top" else _turn_about_base_deg(graph, node, target)
     return _skill(
         f"place_{intent.target}_{'in' if into else 'on'}_{dest}",
         f"Carry the held {intent.target} over the {dest}, lower it, release, retreat.",
         intent,
         grasp["candidate"],
         [
-            _wp("object", (0, 0, max(down, 0.0) + 0.12), "world", object=dest),
-            _wp("object", (0, 0, down), "world", object=dest, tolerance_m=0.01),
-            _wp("previous", (0, 0, 0.12), "world"),
+            _wp("object", (0, 0, max(down, 0.0) + 0.12), "world", object=dest, yaw_deg=yaw),
+            _wp("object", (0, 0, down), "world", object=dest, tolerance_m=0.01, yaw_deg=yaw),
+            _wp("previous", (0, 0, 0.12), "world", yaw_deg=yaw),
         ],
         {"mode": "open_when_near", "reference": "place", "tau_m": 0.012},
         robot,
@@ -146,6 +153,20 @@ def place(
         offset=tuple(grasp.get("offset_m", (0, 0, 0))),
         pitch_deg=float(grasp.get("pitch_deg", 0.0)),  # carried the way it was picked
     )
+
+
+def _turn_about_base_deg(
+    graph: SceneGraph, held: ObjectNode | None, dest: ObjectNode | None
+) -> float:
+    """How far (deg, counter-clockwise seen from above, in (-180, 180]) the bearing from the
+    robot's base turns from the held object to `dest`; 0 when anything is unknown."""
+    r = graph.robot
+    if r is None or r.base_m is None or held is None or dest is None:
+        return 0.0
+    b = np.asarray(r.base_m)
+    now, there = np.asarray(held.centroid_m) - b, np.asarray(dest.centroid_m) - b
+    turn = math.degrees(math.atan2(there[1], there[0]) - math.atan2(now[1], now[0]))
+    return round((turn + 180.0) % 360.0 - 180.0, 1)
 
 
 def _joint(graph: SceneGraph, intent: Intent) -> tuple[float, float, float, float]:
