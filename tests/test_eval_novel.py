@@ -63,7 +63,7 @@ def test_one_cell_runs_from_the_cli_and_prints_json(capsys: pytest.CaptureFixtur
     result = json.loads(out)
     assert result["benchmark"] == "novel"
     assert result["agents"] == "offline (rule-based, not a language model)"
-    assert result["perception"] == "sim segmenter, no noise"
+    assert result["perception"]["label"] == "sim segmenter, no noise"
     assert [t["robot"] for t in result["transfer"]] == ["ur10e"]
     assert {t["task"] for t in result["transfer"][0]["learned"]} == {
         "cup_in_basket",

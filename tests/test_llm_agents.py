@@ -91,6 +91,8 @@ def _events(run: Path) -> list[dict[str, Any]]:
             r["report"].pop("wall_time_s")
             if r["report"]["telemetry"]:
                 r["report"]["telemetry"].pop("solve_time_ms_median")
+                for check in r["report"]["telemetry"]["termination_checks"]:
+                    check.pop("latency_ms")
     return rows
 
 

@@ -433,7 +433,7 @@ def test_table2_starts_each_row_from_its_task_start(monkeypatch):
         judgements = ()
 
         def summary(self) -> dict[str, Any]:
-            keys = ("S_R", "T_S", "skills_executed", "monitor_accuracy")
+            keys = ("S_R", "T_S", "skills_executed", "monitor_accuracy", "perception")
             return {**dict.fromkeys(keys), "per_trial": []}
 
     def fake_loop(session: SimSession, *args: Any, **kwargs: Any) -> Result:

@@ -79,6 +79,7 @@ class RunResult:
     # per monitor verdict: (the monitor said the task is complete, the oracle said so then)
     judgements: list[tuple[bool, bool]] = field(default_factory=list)
     error: str | None = None  # why the run ended early (a failed write), else None
+    perception: dict[str, Any] = field(default_factory=dict)  # `Sensing.as_dict()` of the session
 
     @property
     def scored(self) -> bool:
@@ -114,6 +115,7 @@ class RunResult:
             "scene": self.scene,
             "robot": self.robot,
             "task": self.task,
+            "perception": self.perception,
             "scored": self.scored,
             "trials": len(self.trials),
             "S_R": self.success_rate,
@@ -184,6 +186,7 @@ def run_loop(
     robot = session.robot.name
     gripper = session.robot.gripper
     result = RunResult(instruction, session.scene.name, robot, task.name if task else None, [])
+    result.perception = session.sensing.as_dict()
     for k in range(config.trials):
         seed = config.seed + k
         wall0 = time.perf_counter()

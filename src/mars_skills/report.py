@@ -40,6 +40,8 @@ def _pre(obj: Any) -> str:
 
 def _shown(key: str, value: Any, summary: dict[str, Any]) -> str:
     """A summary value as the page shows it: no number where nothing was measured."""
+    if key == "perception" and isinstance(value, dict):
+        return str(value.get("label", value))
     if value is None and key in ("S_R", "T_S"):
         return "unscored (the run had no task)"
     if value is None and key == "monitor_accuracy":

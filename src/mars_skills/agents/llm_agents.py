@@ -126,6 +126,8 @@ def _report_for_prompt(ctx: MonitorContext) -> dict[str, Any]:
     d.pop("wall_time_s", None)
     if d.get("telemetry"):
         d["telemetry"].pop("solve_time_ms_median", None)
+        for check in d["telemetry"].get("termination_checks", ()):
+            check.pop("latency_ms", None)
     return d
 
 

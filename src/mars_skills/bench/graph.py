@@ -19,6 +19,7 @@ import numpy as np
 
 from mars_skills.scene.perception import STAGES, Perception
 from mars_skills.scene.segmenters import SEGMENTERS, make_segmenter
+from mars_skills.sim.noise import SensorNoise
 from mars_skills.sim.scene_loader import builtin_scenes
 from mars_skills.sim.world import World
 
@@ -63,15 +64,17 @@ def run(
     segmenters: list[str] | None = None,
     cameras: tuple[str, ...] = BENCH_CAMERAS,
     pin: bool = True,
+    noise: str | SensorNoise | None = None,
 ) -> dict[str, Any]:
-    """Benchmark every scene × segmenter; JSON-ready."""
+    """Benchmark every scene × segmenter on frames with sensor `noise` (a preset name, a
+    SensorNoise, or None for each scene file's); JSON-ready."""
     from mars_skills.bench.graph_accuracy import random_state
     from mars_skills.sim.render import Cameras
 
     cpu = pin_one_core() if pin else None
     results = []
     for scene in scenes or builtin_scenes():
-        world = World(scene)
+        world = World(scene, noise=noise)
         world.reset(0)
         random_state(world, np.random.default_rng(0))
         cams = Cameras(world)
@@ -84,9 +87,12 @@ def run(
             cams.close()
         sizes = [list(f.depth_m.shape[::-1]) for f in obs.frames.values()]
         for name in segmenters or list(SEGMENTERS):
-            seg = make_segmenter(name, robot=world.robot, T_world_base=world.T_world_base)
+            seg = make_segmenter(
+                name, robot=world.robot, T_world_base=world.T_world_base, scene=world.scene
+            )
             per = Perception(world.scene, world.robot, world.T_world_base, seg)
             row: dict[str, Any] = {"scene": scene, "robot": world.robot.name, "segmenter": name}
+            row["noise"] = world.noise.name
             row |= {"cameras": names, "image_sizes": sizes, "render_ms_excluded": render_ms}
             row |= time_updates(per, obs, repeats)
             results.append(row)

@@ -6,7 +6,7 @@ gripper, and puts drawers, doors, buttons and lights in random states. The scene
 cameras are rendered and perception's graph is scored against the truth graph (scoring
 only): over all objects, and over the objects some camera sees with at least the pipeline's
 `min_points` pixels (a hidden object cannot be perceived). Everything random comes from the
-seed.
+seed. `noise` picks the sensor noise (`mars_skills.sim.noise`; None: the scene file's).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from mars_skills.scene.metrics import GraphScore, score, summarize
 from mars_skills.scene.perception import Perception
 from mars_skills.scene.segmenters import make_segmenter
 from mars_skills.scene.truth import truth_graph
+from mars_skills.sim.noise import SensorNoise
 from mars_skills.sim.world import World
 
 SETTLE_STEPS = 250
@@ -170,15 +171,17 @@ def run_scene(
     robot: str | None = None,
     articulate: bool = True,
     first_seed: int = 0,
+    noise: str | SensorNoise | None = None,
 ) -> dict[str, Any]:
-    """Score `seeds` random states of `scene`; JSON-ready summary with a few error lines."""
+    """Score `seeds` random states of `scene` under sensor `noise` (a preset name, a
+    SensorNoise, or None for the scene file's); JSON-ready summary with a few error lines."""
     from mars_skills.sim.render import Cameras
 
-    world = World(scene, robot=robot)
+    world = World(scene, robot=robot, noise=noise)
     cams = Cameras(world)
     static = [c.name for c in world.scene.cameras]
     T_wb = world.T_world_base
-    seg = make_segmenter(segmenter, robot=world.robot, T_world_base=T_wb)
+    seg = make_segmenter(segmenter, robot=world.robot, T_world_base=T_wb, scene=world.scene)
     per = Perception(world.scene, world.robot, T_wb, seg)
     free = [o.name for o in world.scene.objects if o.free]
     all_s: list[GraphScore] = []
@@ -208,6 +211,7 @@ def run_scene(
         "scene": scene,
         "robot": world.robot.name,
         "segmenter": segmenter,
+        "noise": world.noise.name,
         "seeds": seeds,
         "cameras": static,
         "pushes": int(sum(g.pushes for g in logs)),
@@ -226,9 +230,10 @@ def run(
     segmenter: str = "sim",
     robot: str | None = None,
     articulate: bool = True,
+    noise: str | SensorNoise | None = None,
 ) -> dict[str, Any]:
-    """`run_scene` for each scene; JSON-ready."""
+    """`run_scene` for each scene under sensor `noise`; JSON-ready."""
     return {
         "benchmark": "graph-accuracy",
-        "results": [run_scene(s, seeds, segmenter, robot, articulate) for s in scenes],
+        "results": [run_scene(s, seeds, segmenter, robot, articulate, noise=noise) for s in scenes],
     }

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from mars_skills.errors import MarsError
+from mars_skills.sensing import Sensing
 from mars_skills.sim.framebuffer import one_render_thread
 
 REST_S = 0.5
@@ -73,14 +74,20 @@ def cases_in(path: Path, folder: Path) -> list[Case]:
     return cases
 
 
-def run_trial(folder: str, case: Case, robot: str, seed: int) -> dict[str, Any]:
+def run_trial(
+    folder: str,
+    case: Case,
+    robot: str,
+    seed: int,
+    sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
+) -> dict[str, Any]:
     """One seeded trial in a fresh session (runs in a worker process)."""
     from mars_skills.sim.session import SimSession, step_succeeded
     from mars_skills.sim.tasks import get_task
     from mars_skills.skill import Plan, load_document
 
     doc = load_document(Path(folder) / case.document)
-    session = SimSession(case.scene, robot=robot)
+    session = SimSession(case.scene, robot=robot, **sensing.session_kwargs())
     try:
         task = get_task(session.scene, case.task, robot)
         session.set_start(task)  # the case's `initial` overrides the task's start, name by name
@@ -126,11 +133,13 @@ def run(
     workers: int = 1,
     tasks: list[str] | None = None,
     robots: list[str] | None = None,
+    sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
 ) -> dict[str, Any]:
-    """Every case × robot × seed; JSON-ready summary with per-trial rows."""
+    """Every case × robot × seed, perceived as `sensing` says; JSON-ready summary with
+    per-trial rows."""
     cases = [c for c in load_cases(folder) if not tasks or c.task in tasks]
     jobs = [
-        (str(folder), c, r, s)
+        (str(folder), c, r, s, sensing)
         for c in cases
         for r in c.robots
         if not robots or r in robots
@@ -169,6 +178,7 @@ def run(
             )
     return {
         "benchmark": "skills",
+        "perception": sensing.as_dict(),
         "trials": trials,
         "wall_s": time.perf_counter() - t0,
         # the machine's physics-only real-time factor (calvin, ur10e) before and after: compare

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Callable
+from enum import StrEnum
 from functools import wraps
 from typing import Annotated, Any, TypeVar
 
@@ -29,6 +30,27 @@ SeedOpt = Annotated[
     typer.Option(min=0, help="Random seed, ≥ 0 (scene randomization and everything else)."),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")]
+
+
+class SegmenterChoice(StrEnum):
+    sim = "sim"
+    geometric = "geometric"
+
+
+SegmenterOpt = Annotated[
+    SegmenterChoice,
+    typer.Option(
+        help="sim: the renderer's object ids (no real camera has them); geometric: no ids, "
+        "planes + clusters matched to the scene file's objects."
+    ),
+]
+NoiseOpt = Annotated[
+    str | None,
+    typer.Option(
+        help="Sensor noise preset: none (a perfect camera) or realsense (sim/noise.py); "
+        "default: the scene file's [sensors], else none."
+    ),
+]
 
 
 def fail(message: str) -> None:
@@ -80,3 +102,10 @@ def check_instruction(instruction: str) -> str:
 
 def print_json(data: Any) -> None:
     sys.stdout.write(json.dumps(data, indent=2) + "\n")
+
+
+def sensing(segmenter: SegmenterChoice | str, noise: str | None) -> Any:
+    """The `Sensing` record of --segmenter/--noise; one-line MarsError for an unknown name."""
+    from mars_skills.sensing import Sensing
+
+    return Sensing(segmenter=str(segmenter), noise=noise)  # type: ignore[arg-type]

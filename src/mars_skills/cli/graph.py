@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from enum import StrEnum
 from typing import Annotated, Any
 
 import typer
@@ -12,25 +11,19 @@ from rich.table import Table
 
 from mars_skills.cli.common import (
     JsonOpt,
+    NoiseOpt,
     RobotOpt,
     SceneOpt,
     SeedOpt,
+    SegmenterChoice,
+    SegmenterOpt,
     bench_app,
     out,
     print_json,
+    sensing,
     user_errors,
 )
 
-
-class SegmenterChoice(StrEnum):
-    sim = "sim"
-    geometric = "geometric"
-
-
-SegmenterOpt = Annotated[
-    SegmenterChoice,
-    typer.Option(help="sim: the renderer's object ids; geometric: planes + clusters, no ids."),
-]
 TruthOpt = Annotated[
     bool, typer.Option("--truth", help="Also build the truth graph and print the comparison.")
 ]
@@ -53,6 +46,7 @@ def graph(
     robot: RobotOpt = None,
     seed: SeedOpt = 0,
     segmenter: SegmenterOpt = SegmenterChoice.sim,
+    noise: NoiseOpt = None,
     camera: CameraOpt = None,
     as_json: JsonOpt = False,
     truth: TruthOpt = False,
@@ -66,7 +60,8 @@ def graph(
     from mars_skills.sim.render import WRIST, Cameras
     from mars_skills.sim.world import World
 
-    world = World(scene, robot=robot)
+    sensing(segmenter, noise)  # names checked before any work
+    world = World(scene, robot=robot, noise=noise)
     world.reset(seed)
     with Cameras(world) as cams:
         names = camera or [c for c in cams.names if c != WRIST]
@@ -74,7 +69,9 @@ def graph(
             if c not in cams.names:
                 raise UnknownNameError("camera", c, cams.names)
         obs = cams.observe(cameras=names)
-    seg = make_segmenter(segmenter.value, robot=world.robot, T_world_base=world.T_world_base)
+    seg = make_segmenter(
+        segmenter.value, robot=world.robot, T_world_base=world.T_world_base, scene=world.scene
+    )
     per = Perception(world.scene, world.robot, world.T_world_base, seg)
     g = per.update(obs)
     doc: dict[str, Any] = {
@@ -82,6 +79,7 @@ def graph(
         "robot": world.robot.name,
         "seed": seed,
         "segmenter": segmenter.value,
+        "perception": sensing(segmenter, world.noise.name).as_dict(),
         "cameras": names,
         "timings_ms": per.timings_ms,
         "graph": json.loads(g.to_json()),
@@ -118,12 +116,17 @@ def bench_graph(
     segmenter: Annotated[
         list[SegmenterChoice] | None, typer.Option(help="Limit to these segmenters.")
     ] = None,
+    noise: NoiseOpt = None,
 ) -> None:
     """Time each stage of a scene-graph update (two 320×240 RGB-D cameras, one core)."""
     from mars_skills.bench import graph as bench
 
+    sensing("sim", noise)  # the noise name checked before any work
     result = bench.run(
-        repeats=repeats, scenes=scene, segmenters=[s.value for s in segmenter or []] or None
+        repeats=repeats,
+        scenes=scene,
+        segmenters=[s.value for s in segmenter or []] or None,
+        noise=noise,
     )
     if as_json:
         print_json(result)
@@ -147,6 +150,7 @@ def bench_graph_accuracy(
     as_json: JsonOpt = False,
     seeds: Annotated[int, typer.Option(min=1, help="Random states per scene.")] = 50,
     segmenter: SegmenterOpt = SegmenterChoice.sim,
+    noise: NoiseOpt = None,
     scene: Annotated[list[str] | None, typer.Option(help="Scenes (default: all).")] = None,
     robot: RobotOpt = None,
     static: Annotated[
@@ -157,8 +161,9 @@ def bench_graph_accuracy(
     from mars_skills.bench import graph_accuracy as bench
     from mars_skills.sim.scene_loader import builtin_scenes
 
+    sensing(segmenter, noise)  # names checked before any work
     result = bench.run(
-        scene or builtin_scenes(), seeds, segmenter.value, robot, articulate=not static
+        scene or builtin_scenes(), seeds, segmenter.value, robot, articulate=not static, noise=noise
     )
     if as_json:
         print_json(result)
@@ -166,6 +171,7 @@ def bench_graph_accuracy(
     for r in result["results"]:
         out.print(
             f"[bold]{escape(r['scene'])}[/] with {r['robot']}, {r['segmenter']} segmentation, "
+            f"{r.get('noise') or 'no'} noise, "
             f"{r['seeds']} seeds ({r['pushes']} pushes, {r['held']} held objects)"
         )
         out.print(_metrics_table(r["visible_objects"]))

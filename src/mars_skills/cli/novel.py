@@ -8,7 +8,17 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
-from mars_skills.cli.common import JsonOpt, out, parse_seeds, print_json, user_errors
+from mars_skills.cli.common import (
+    JsonOpt,
+    NoiseOpt,
+    SegmenterChoice,
+    SegmenterOpt,
+    out,
+    parse_seeds,
+    print_json,
+    sensing,
+    user_errors,
+)
 from mars_skills.errors import MarsError, UnknownNameError
 
 
@@ -55,6 +65,8 @@ def eval_novel(
     out_dir: Annotated[
         Path | None, typer.Option("--out", help="A trace folder per cell under this (new) folder.")
     ] = None,
+    segmenter: SegmenterOpt = SegmenterChoice.sim,
+    noise: NoiseOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Novel objects: S_R, T_S and skills per success per (object, robot, task), from an empty
@@ -68,6 +80,7 @@ def eval_novel(
     if memory not in starts:
         raise MarsError(f"--memory {memory!r}; valid: empty, transfer, both")
     seed_list = parse_seeds(seeds)
+    sense = sensing(segmenter, noise)
     object_list = None if objects is None else _names("--objects", objects)
     novel.pick(novel.discover(scenes), object_list)  # every name checked before any work
     if out_dir is not None:
@@ -85,6 +98,7 @@ def eval_novel(
         max_skills,
         scenes,
         out_dir,
+        sense,
     )
     if as_json:
         print_json(result)
@@ -95,7 +109,8 @@ def eval_novel(
         "robot",
         "task",
         *[f"{m}: S_R / T_S / skills per success" for m in mems],
-        title=f"Novel objects, {trials} trials × seeds {list(seed_list)} (offline agents)",
+        title=f"Novel objects, {trials} trials × seeds {list(seed_list)} "
+        f"(offline agents; {sense.label})",
     )
     rows: dict[tuple[str, str, str], dict[str, Any]] = {}
     for r in result["table"]:

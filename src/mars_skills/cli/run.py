@@ -14,13 +14,17 @@ from rich.text import Text
 
 from mars_skills.cli.common import (
     JsonOpt,
+    NoiseOpt,
     RobotOpt,
     SceneOpt,
     SeedOpt,
+    SegmenterChoice,
+    SegmenterOpt,
     check_instruction,
     out,
     parse_seeds,
     print_json,
+    sensing,
     user_errors,
 )
 from mars_skills.errors import MarsError
@@ -175,6 +179,8 @@ def run(
             help="Initial state after each reset (over the task's start): drawer=0.22, led=on.",
         ),
     ] = None,
+    segmenter: SegmenterOpt = SegmenterChoice.sim,
+    noise: NoiseOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Run MARS: the planner proposes skills, the executor runs them, the monitor judges and
@@ -188,6 +194,7 @@ def run(
 
     # every check before any work: a refused command leaves nothing on disk
     instruction = check_instruction(instruction)
+    sense = sensing(segmenter, noise)
     choice = AgentChoice.from_flags(
         agents,
         planner,
@@ -205,7 +212,7 @@ def run(
     if mem_dir is not None:
         check_writable_dir(mem_dir, "--memory")
     config = LoopConfig(trials=trials, max_skills=max_skills, seed=seed)
-    with SimSession(scene, robot=robot) as session:
+    with SimSession(scene, robot=robot, **sense.session_kwargs()) as session:
         oracle = get_task(session.scene, task, session.robot.name) if task else None
         if oracle is not None:
             session.set_start(oracle)
@@ -278,6 +285,7 @@ def _print_run(summary: dict[str, Any], out_dir: Path | None) -> None:
         f"{scores}{judged}  skills {summary['skills_executed']}  wall {summary['wall_s']:.1f} s",
         markup=False,
     )
+    out.print(f"perception: {summary['perception']['label']}", markup=False, highlight=False)
     if out_dir is not None:
         out.print(f"trace: {out_dir}/ (mars report {out_dir})", markup=False, highlight=False)
 
@@ -318,6 +326,8 @@ def eval_table2(
             "--compare", help="With --rename: run original and renamed, report the differences."
         ),
     ] = False,
+    segmenter: SegmenterOpt = SegmenterChoice.sim,
+    noise: NoiseOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """The paper's Table II/III protocol: S_R and T_S per task and agent variant, each from an
@@ -332,6 +342,7 @@ def eval_table2(
     if bad:
         raise MarsError(f"unknown variant {bad[0]!r}; valid: {', '.join(table2.VARIANTS)}")
     seed_list = parse_seeds(seeds)
+    sense = sensing(segmenter, noise)
     table2.check_tasks(task or [])
     try:
         words = None if rename is None else load_words(rename)
@@ -345,13 +356,13 @@ def eval_table2(
     if compare:
         if words is None:
             raise MarsError("--compare compares with renamed scenes: give --rename WORDS.json too")
-        diff = table2.compare(words, trials, seed_list, names, workers, max_skills, task)
+        diff = table2.compare(words, trials, seed_list, names, workers, max_skills, task, sense)
         if as_json:
             print_json(diff)
         else:
             _print_table2_differences(diff)
         return
-    result = table2.run(trials, seed_list, names, workers, max_skills, task, words)
+    result = table2.run(trials, seed_list, names, workers, max_skills, task, words, sense)
     if as_json:
         print_json(result)
         return
@@ -361,7 +372,7 @@ def eval_table2(
         "robot",
         *[f"{v} T_S / S_R" for v in names],
         title=f"Table II protocol{renamed}, {trials} trials × seeds {list(seed_list)} "
-        "(offline agents)",
+        f"(offline agents; {sense.label})",
     )
     for name in dict.fromkeys(r["task"] for r in result["table"]):
         rows = {r["variant"]: r for r in result["table"] if r["task"] == name}
@@ -386,7 +397,7 @@ def _print_table2_differences(diff: dict[str, Any]) -> None:
         "renamed",
         "difference",
         title=f"Table II successful trials, original vs renamed scenes, {diff['trials']} trials × "
-        f"seeds {diff['seeds']} (offline agents)",
+        f"seeds {diff['seeds']} (offline agents; {diff['perception']['label']})",
     )
     for r in diff["table"]:
         n = r["trials"]

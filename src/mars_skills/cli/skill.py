@@ -12,13 +12,17 @@ from rich.text import Text
 
 from mars_skills.cli.common import (
     JsonOpt,
+    NoiseOpt,
     RobotOpt,
     SceneOpt,
     SeedOpt,
+    SegmenterChoice,
+    SegmenterOpt,
     bench_app,
     fail,
     out,
     print_json,
+    sensing,
     user_errors,
 )
 from mars_skills.errors import MarsError
@@ -139,20 +143,21 @@ def run(
     graph: Annotated[str, typer.Option(help="perception (default) or truth (debug only).")] = (
         "perception"
     ),
+    segmenter: SegmenterOpt = SegmenterChoice.sim,
+    noise: NoiseOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Execute a skill (or plan) and print the execution report and, with --task, the oracle."""
-    from mars_skills.errors import UnknownNameError
+    from mars_skills.sensing import Sensing
     from mars_skills.sim.session import FrameRecorder, SimSession
     from mars_skills.sim.tasks import get_task
     from mars_skills.skill import load_document
 
     doc = load_document(file)
-    if graph not in ("perception", "truth"):
-        raise UnknownNameError("graph source", graph, ("perception", "truth"))
+    sense = Sensing(str(segmenter), noise, graph)  # type: ignore[arg-type]
     if video is not None and video.is_dir():
         raise MarsError(f"--video {video} is a folder; give a file name ending in .gif or .mp4")
-    with SimSession(scene, robot=robot, graph=graph) as session:  # type: ignore[arg-type]
+    with SimSession(scene, robot=robot, **sense.session_kwargs()) as session:
         oracle = get_task(session.scene, task, session.robot.name) if task else None
         if oracle is not None:
             session.set_start(oracle)
@@ -166,6 +171,7 @@ def run(
             "robot": session.robot.name,
             "seed": seed,
             "document": doc.name,
+            "perception": sense.as_dict(),
             "reports": [r.to_dict() for r in reports],
         }
         if oracle is not None:
@@ -234,13 +240,16 @@ def bench_skills(
     workers: Annotated[int, typer.Option(help="Worker processes.")] = 1,
     task: Annotated[list[str] | None, typer.Option(help="Only these tasks.")] = None,
     robot: Annotated[list[str] | None, typer.Option(help="Only these robots.")] = None,
+    segmenter: SegmenterOpt = SegmenterChoice.sim,
+    noise: NoiseOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Oracle success of the reference skills per (task, robot), each document unchanged on
     every robot it lists (the cross-embodiment matrix)."""
     from mars_skills.bench import skills as bench
 
-    result = bench.run(skills, trials, workers, task, robot)
+    sense = sensing(segmenter, noise)
+    result = bench.run(skills, trials, workers, task, robot, sense)
     if as_json:
         print_json(result)
         return
@@ -251,7 +260,7 @@ def bench_skills(
         "success",
         "median sim s",
         "RTF",
-        title=f"reference skills, {trials} seeds each",
+        title=f"reference skills, {trials} seeds each ({sense.label})",
     )
     for r in result["summary"]:
         rtf = r["real_time_factor"]

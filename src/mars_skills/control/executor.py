@@ -25,7 +25,13 @@ from mars_skills.control.gripper import GripperLatch
 from mars_skills.control.ik import ArmIK, IKConfig
 from mars_skills.control.mpc import MPCConfig, MPCStatus, PoseMPC
 from mars_skills.control.osc import OSCGains, OSCStatus, osc_torques
-from mars_skills.control.report import ExecutionReport, ExecutionStatus, GripperEvent, Telemetry
+from mars_skills.control.report import (
+    ExecutionReport,
+    ExecutionStatus,
+    GripperEvent,
+    Telemetry,
+    TerminationCheck,
+)
 from mars_skills.control.safety import (
     RuntimeMonitor,
     SafetyEvent,
@@ -103,6 +109,7 @@ class _Outcome:
     violated: tuple[Relation, ...] = ()
     events: list[SafetyEvent] = field(default_factory=list)
     solve_ms: list[float] = field(default_factory=list)
+    checks: list[TerminationCheck] = field(default_factory=list)
 
 
 @dataclass
@@ -193,6 +200,7 @@ class Executor:
             target_displacement_m=displacement,
             controller_failures=tr.failures,
             solve_time_ms_median=round(float(np.median(out.solve_ms)), 3) if out.solve_ms else 0.0,
+            termination_checks=tuple(out.checks),
         )
         return ExecutionReport(
             skill=skill.name,
@@ -431,8 +439,16 @@ class Executor:
             done = i >= len(targets)
             if has_rule and (done or w.time_s >= next_check):
                 next_check = w.time_s + cfg.check_period_s
+                wall = time.perf_counter()
                 verdict = check_termination(
                     skill.termination, self._view(colour=rule_colour).relations
+                )
+                out.checks.append(
+                    TerminationCheck(
+                        round(w.time_s - t0, 4),
+                        round(1000 * (time.perf_counter() - wall), 2),
+                        verdict.terminate,
+                    )
                 )
                 out.missing, out.violated = verdict.missing, verdict.violated
                 if verdict.terminate:

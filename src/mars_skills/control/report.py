@@ -27,6 +27,18 @@ class GripperEvent:
 
 
 @dataclass(frozen=True)
+class TerminationCheck:
+    """One check of the skill's termination rule: when (sim s since the skill's start), how
+    long perceiving the scene and testing the rule took (wall ms), and whether it held. The
+    world waits for a check (physics does not advance during it), so the arm cannot drift
+    while perception runs; `latency_ms` is what a real-time backend must hide."""
+
+    time_s: float
+    latency_ms: float
+    holds: bool
+
+
+@dataclass(frozen=True)
 class Telemetry:
     """Summary of what the arm did. Positions in metres (world), times in sim seconds."""
 
@@ -43,6 +55,7 @@ class Telemetry:
     target_displacement_m: float | None  # target centroid moved (perceived), None if unseen
     controller_failures: int
     solve_time_ms_median: float
+    termination_checks: tuple[TerminationCheck, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,8 @@ over `trials` trials with scene seeds seed, seed+1, …, memory persisting acros
 
 Reported per cell: S_R, T_S, skills executed and skills per success, the grasp candidates
 perception offered at the first trial's scene, and each trial's stop reason. These figures
-come from rule-based agents in MuJoCo with the sim segmenter and no sensor noise.
+come from rule-based agents in MuJoCo, with the perception `sensing` names (default: the sim
+segmenter, no sensor noise); the JSON's `perception` says which.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from mars_skills.errors import MarsError, UnknownNameError
+from mars_skills.sensing import Sensing, perceived_with
 from mars_skills.sim.framebuffer import one_render_thread
 
 MemoryStart = Literal["empty", "transfer"]
@@ -48,7 +50,6 @@ TRANSFER_TASKS = (
 TRANSFER_TRIALS = 3
 TRANSFER_SEED = 0
 AGENTS = "offline (rule-based, not a language model)"
-PERCEPTION = "sim segmenter, no noise"
 
 
 @dataclass(frozen=True)
@@ -107,7 +108,12 @@ def pick(objects: list[NovelObject], names: list[str] | None) -> list[NovelObjec
     return [by_name[n] for n in dict.fromkeys(names)]
 
 
-def learn_transfer(robot: str, memory_dir: Path, max_skills: int) -> dict[str, Any]:
+def learn_transfer(
+    robot: str,
+    memory_dir: Path,
+    max_skills: int,
+    sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
+) -> dict[str, Any]:
     """Fill `memory_dir` with what `robot` learns on the paper's cup and concave box (runs in
     a worker process); per task, the trials it took and whether one succeeded."""
     from mars_skills.agents.offline import OfflineMonitor, OfflinePlanner
@@ -118,7 +124,7 @@ def learn_transfer(robot: str, memory_dir: Path, max_skills: int) -> dict[str, A
 
     memory = SkillMemory(memory_dir)
     learned = []
-    with SimSession("tabletop", robot=robot) as session:
+    with SimSession("tabletop", robot=robot, **sensing.session_kwargs()) as session:
         for task_name, instruction in TRANSFER_TASKS:
             task = get_task(session.scene, task_name, robot)
             session.set_start(task)
@@ -159,6 +165,7 @@ def run_cell(
     max_skills: int,
     memory_src: Path | None,
     out_dir: Path | None,
+    sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
 ) -> dict[str, Any]:
     """One (object, robot, task, memory, seed) cell (runs in a worker process)."""
     from mars_skills.agents.offline import OfflineMonitor, OfflinePlanner
@@ -170,7 +177,10 @@ def run_cell(
 
     task_name, instruction = task_of(obj, key)
     t0 = time.perf_counter()
-    with SimSession(obj.scene, robot=robot) as session, tempfile.TemporaryDirectory() as tmp:
+    with (
+        SimSession(obj.scene, robot=robot, **sensing.session_kwargs()) as session,
+        tempfile.TemporaryDirectory() as tmp,
+    ):
         task = get_task(session.scene, task_name, robot)
         session.set_start(task)
         grasps = _grasps(session, obj.name, seed)
@@ -194,6 +204,7 @@ def run_cell(
         "object": obj.name,
         "robot": robot,
         "task": key,
+        "perception": s["perception"],
         "memory": memory,
         "seed": seed,
         "instruction": instruction,
@@ -236,6 +247,7 @@ def run(
     max_skills: int = 8,
     scenes: Path = DEFAULT_SCENES,
     out_dir: Path | None = None,
+    sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
 ) -> dict[str, Any]:
     """The benchmark over every (object, robot, task, memory, seed); see the module docstring.
     `out_dir`: a trace folder per cell, `<object>-<robot>-<task>-<memory>-s<seed>`."""
@@ -251,6 +263,7 @@ def run(
                     list(robots),
                     [sources[r] for r in robots],
                     [max_skills] * len(robots),
+                    [sensing] * len(robots),
                 )
             )
         jobs = [
@@ -272,6 +285,7 @@ def run(
                     None if out_dir is None else out_dir / f"{o.name}-{r}-{k}-{m}-s{s}"
                     for o, r, k, m, s in jobs
                 ],
+                [sensing] * len(jobs),
             )
         )
     table = []
@@ -290,7 +304,7 @@ def run(
     return {
         "benchmark": "novel",
         "agents": AGENTS,
-        "perception": PERCEPTION,
+        "perception": perceived_with([c["perception"] for c in cells], sensing),
         "trials": trials,
         "seeds": list(seeds),
         "max_skills": max_skills,

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from mars_skills.errors import MarsError, UnknownNameError
+from mars_skills.sensing import Sensing, perceived_with
 from mars_skills.sim.framebuffer import one_render_thread
 
 VARIANTS = ("mars", "no_monitor", "no_memory", "planner_only")
@@ -82,7 +83,14 @@ def select(tasks: list[str] | None = None) -> list[Row]:
     return [r for r in TABLE_II if not tasks or r.task in tasks or r.name in tasks]
 
 
-def run_one(row: Row, variant: str, seed: int, trials: int, max_skills: int) -> dict[str, Any]:
+def run_one(
+    row: Row,
+    variant: str,
+    seed: int,
+    trials: int,
+    max_skills: int,
+    sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
+) -> dict[str, Any]:
     """One (task, variant, seed) cell from an empty memory (runs in a worker process)."""
     from mars_skills.agents.offline import OfflineMonitor, OfflinePlanner
     from mars_skills.loop import LoopConfig, run_loop
@@ -90,7 +98,7 @@ def run_one(row: Row, variant: str, seed: int, trials: int, max_skills: int) -> 
     from mars_skills.sim.session import SimSession
     from mars_skills.sim.tasks import get_task
 
-    session = SimSession(row.scene, robot=row.robot)
+    session = SimSession(row.scene, robot=row.robot, **sensing.session_kwargs())
     task = get_task(session.scene, row.task, row.robot)
     session.set_start(task)  # the state the scene file declares the task starts from
     use_monitor = variant in ("mars", "no_memory")
@@ -118,6 +126,7 @@ def run_one(row: Row, variant: str, seed: int, trials: int, max_skills: int) -> 
         "T_S": s["T_S"],
         "skills": s["skills_executed"],
         "monitor_accuracy": s["monitor_accuracy"],  # None for the variants without a monitor
+        "perception": s["perception"],
         "monitor_verdicts": len(result.judgements),
         "monitor_agreed": sum(said == truth for said, truth in result.judgements),
         "per_trial_success": [t["success"] for t in s["per_trial"]],  # the oracle's, in order
@@ -159,14 +168,18 @@ def run(
     max_skills: int = 8,
     tasks: list[str] | None = None,
     words: Mapping[str, Mapping[str, str]] | None = None,
+    sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
 ) -> dict[str, Any]:
-    """The table (see the module's docstring); with `words`, on renamed copies of the scenes."""
+    """The table (see the module's docstring); with `words`, on renamed copies of the scenes;
+    perception as `sensing` says."""
     rows = select(tasks)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         if words is not None:
             rows = renamed_rows(rows, words, Path(tmp))
-        jobs = [(r, v, s, trials, max_skills) for r in rows for v in variants for s in seeds]
+        jobs = [
+            (r, v, s, trials, max_skills, sensing) for r in rows for v in variants for s in seeds
+        ]
         if workers > 1:
             with ProcessPoolExecutor(workers, initializer=one_render_thread) as pool:
                 cells = list(pool.map(run_one, *zip(*jobs, strict=True)))
@@ -201,6 +214,7 @@ def run(
     return {
         "benchmark": "table2",
         "agents": "offline (rule-based, not a language model)",
+        "perception": perceived_with([c["perception"] for c in cells], sensing),
         "trials": trials,
         "seeds": list(seeds),
         "renamed": words is not None,
@@ -228,12 +242,13 @@ def compare(
     workers: int = 1,
     max_skills: int = 8,
     tasks: list[str] | None = None,
+    sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
 ) -> dict[str, Any]:
     """The table on the original scenes and on renamed copies, same seeds: per (row, variant)
     the successful trials of each (over every seed) and `difference` = renamed − original.
     `within_one` says whether every row differs by at most one trial."""
-    original = run(trials, seeds, variants, workers, max_skills, tasks)
-    renamed = run(trials, seeds, variants, workers, max_skills, tasks, words)
+    original = run(trials, seeds, variants, workers, max_skills, tasks, None, sensing)
+    renamed = run(trials, seeds, variants, workers, max_skills, tasks, words, sensing)
 
     def successes(result: dict[str, Any], task: str, variant: str) -> list[bool | None]:
         mine = [c for c in result["cells"] if c["task"] == task and c["variant"] == variant]
@@ -258,6 +273,7 @@ def compare(
     return {
         "benchmark": "table2-renamed",
         "agents": original["agents"],
+        "perception": original["perception"],
         "trials": trials,
         "seeds": list(seeds),
         "rows": [

@@ -211,7 +211,11 @@ def union_aabb(aabbs: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def fit_model_box(
-    points_m: np.ndarray, extents_m: np.ndarray, view_xy: np.ndarray, tol_m: float = 0.01
+    points_m: np.ndarray,
+    extents_m: np.ndarray,
+    view_xy: np.ndarray,
+    tol_m: float = 0.01,
+    top_m: float | None = None,
 ) -> YawBox | None:
     """Pose a box of known side lengths (3,) on partial points (N, 3); None if no upright or
     tipped orientation of it covers the points within 2 cm.
@@ -219,7 +223,8 @@ def fit_model_box(
     Yaw comes from the points' minimum-area footprint; the model axis pairing (which side is
     up, which lies along the footprint's x) is the one the points' extents violate least. A
     side seen shorter than the model is completed away from the cameras (`view_xy` (2,):
-    mean horizontal viewing direction, camera → object); heights hang from the observed top.
+    mean horizontal viewing direction, camera → object); heights hang from the observed top
+    (or from `top_m` where the caller has a better estimate, e.g. `robust_top` under noise).
     """
     obs = fit_yaw_box(points_m)
     ext = np.asarray(extents_m, dtype=float)
@@ -244,5 +249,22 @@ def fit_model_box(
         if abs(s) > 0.2:
             shift[k] = np.sign(s) * missing / 2
     center = obs.center_m + R @ shift
-    center[2] = obs.top_m - L[2] / 2
+    center[2] = (obs.top_m if top_m is None else top_m) - L[2] / 2
     return canonical(center, L, obs.yaw_rad)
+
+
+def robust_top(z_m: np.ndarray, noise_m: float) -> float:
+    """The height (m) of an object's top face from its points' heights (N,) under depth noise
+    of σ `noise_m`: the highest points overshoot by about 2.5 σ, so take the median of the
+    points within 4 σ under the 99th percentile, then twice the median of those within
+    2.5 σ of it (the top face is the densest layer near the top)."""
+    z = np.asarray(z_m, dtype=float)
+    top = float(np.quantile(z, 0.99))
+    band = z[z >= top - 4 * noise_m]
+    m = float(np.median(band)) if len(band) else top
+    for _ in range(2):
+        near = z[np.abs(z - m) <= 2.5 * noise_m]
+        if len(near) == 0:
+            break
+        m = float(np.median(near))
+    return m

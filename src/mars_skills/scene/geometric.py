@@ -1,6 +1,9 @@
 """A segmenter with no learned model and no object ids: planes, clusters, colours.
 
-For an RGB-D user with a calibrated camera and nothing else:
+Given the scene file (`GeometricSegmenter(robot, T_world_base, scene=...)`) it delegates to
+`map_matching.MapMatcher`: the fixture map is located on the points and the clusters are
+matched to the declared objects, so segments carry scene object names. Without one, for an
+RGB-D user with a calibrated camera and nothing else:
 1. lift every valid pixel of every camera and fuse the views;
 2. drop the arm's own points (capsules along its links from proprioception and the DH model);
 3. find horizontal planes by RANSAC (3-point hypotheses within 15° of level, 8 mm inliers):
@@ -21,6 +24,7 @@ Labels are colour and shape words ("red cubic object", "blue cylinder", "green f
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import ndimage
@@ -38,6 +42,10 @@ from mars_skills.scene.colors import (
 from mars_skills.scene.lifting import LiftedPoints, group_by_key, lift_pixels
 from mars_skills.scene.robot_filter import robot_points
 from mars_skills.scene.segmenters import Segmentation, SegmentInfo
+from mars_skills.sim.scene_spec import SceneSpec
+
+if TYPE_CHECKING:
+    from mars_skills.scene.map_matching import MapMatcher
 
 FLOOR_CLEARANCE_M = 0.02
 FLOOR_BELOW_SHARE = 0.01  # a lone plane with (almost) nothing under it is the floor
@@ -125,7 +133,8 @@ def _shape_word(p: np.ndarray) -> str:
 
 
 class GeometricSegmenter:
-    """`GeometricSegmenter(robot, T_world_base)`; without a robot no self-filtering."""
+    """`GeometricSegmenter(robot, T_world_base, scene=None)`; without a robot no
+    self-filtering; with a scene, identities from matching the scene map (see above)."""
 
     name = "geometric"
 
@@ -134,12 +143,25 @@ class GeometricSegmenter:
         robot: RobotSpec | None = None,
         T_world_base: np.ndarray | None = None,
         config: GeometricConfig | None = None,
+        scene: SceneSpec | None = None,
     ) -> None:
         self.robot = robot
         self.T_world_base = np.eye(4) if T_world_base is None else T_world_base
         self.config = config or GeometricConfig()
+        self.matcher: MapMatcher | None = None
+        if scene is not None:
+            from mars_skills.scene.map_matching import MapMatcher
+
+            self.matcher = MapMatcher(scene, robot, self.T_world_base, geometric=self.config)
+
+    def reset(self) -> None:
+        """A new episode: the fixture map is located again, identities start afresh."""
+        if self.matcher is not None:
+            self.matcher.reset()
 
     def segment(self, obs: Observation) -> Segmentation:
+        if self.matcher is not None:
+            return self.matcher.segment(obs)
         cfg = self.config
         cloud = _lift_all(obs)
         if cloud is None:

@@ -91,11 +91,14 @@ def _frame(approach: np.ndarray, finger: np.ndarray) -> tuple[float, float, floa
     return quat_from_matrix(np.column_stack([_cross(y, z), y, z]))
 
 
-def _clearance(p: np.ndarray, approach: np.ndarray, obstacles: np.ndarray) -> float:
+def _clearances(grasps: list[tuple[np.ndarray, np.ndarray]], obstacles: np.ndarray) -> list[float]:
+    """Per (contact point (3,), approach (3,)): the free distance (m, capped at 0.2) around
+    the approach corridor to the obstacles' bounds (P, 2, 3), all grasps in one pass."""
     if len(obstacles) == 0:
-        return CLEARANCE_CAP_M
-    path = p[None] - CORRIDOR_M[:, None] * approach[None]
-    return float(min(aabb_distance_m(path, obstacles).min(), CLEARANCE_CAP_M))
+        return [CLEARANCE_CAP_M] * len(grasps)
+    paths = np.stack([p[None] - CORRIDOR_M[:, None] * a[None] for p, a in grasps])
+    d = aabb_distance_m(paths.reshape(-1, 3), obstacles).reshape(len(grasps), -1).min(axis=1)
+    return [float(min(x, CLEARANCE_CAP_M)) for x in d]
 
 
 def _faces(box: YawBox, emb: Embodiment) -> list[tuple[GraspName, np.ndarray, np.ndarray, float]]:
@@ -137,7 +140,8 @@ def grasp_candidates(
         )
         specs.append((name, p, approach, finger, width, min(width, height)))
     out = []
-    for name, p, approach, finger, width, face in specs:
+    clearances = _clearances([(p, a) for _, p, a, *_ in specs], obstacles)
+    for (name, p, approach, finger, width, face), clearance in zip(specs, clearances, strict=True):
         reason = ""
         if emb.gripper == "vacuum":
             if face < VACUUM_MIN_FACE_M:
@@ -153,7 +157,6 @@ def grasp_candidates(
         reachable = bool(dist <= emb.reach_m)
         if not reachable and not reason:
             reason = f"{dist:.2f} m from the shoulder, reach {emb.reach_m:.2f} m"
-        clearance = _clearance(p, approach, obstacles)
         score = 0.0
         if not reason:
             margin = float(np.clip((emb.reach_m - dist) / (0.3 * emb.reach_m), 0.0, 1.0))

@@ -1,11 +1,16 @@
 """The perception pipeline: Observation → SceneGraph, keeping track state between updates.
 
 Stages (`timings_ms` holds the last update's time per stage):
-- segment: the `Segmenter` (sim ids by default, or geometric planes + clusters);
-- lift: masked pixels → fused world points (fixtures without joints or lights are only counted);
+- segment: the `Segmenter` (sim ids by default, or geometric: the scene map located on the
+  points and clusters matched to the declared objects, `map_matching.py`);
+- lift: masked pixels → fused world points (fixtures without joints or lights are only counted;
+  a segmenter that lifted already hands its points over, each standing for
+  `pixels_per_point` pixels);
 - boxes: a yaw box per object — a free object named by the segmenter gets its known shape from
-  the scene file posed on its points ("model"), an anonymous cluster a box fitted to its points
-  ("observed"), a fixture the map's geometry ("map");
+  the scene file posed on its points ("model"; under depth noise the segmenter measured, over
+  1 mm σ, hung from `boxes.robust_top` rather than the highest point), an anonymous cluster a
+  box fitted to its points ("observed"), a fixture the map's geometry ("map") — posed where the
+  segmenter located the fixture map when it says (`Segmentation.scene_map`);
 - articulation: joint values of jointed fixtures from their points, lights from their pixels;
 - tracking: stable ids; an object unseen for up to `max_hidden_s` stays, hidden;
 - relations: `relations.infer_relations` plus the state predicates;
@@ -24,7 +29,7 @@ import numpy as np
 from mars_skills.observation import CameraFrame, Observation
 from mars_skills.robots import RobotSpec
 from mars_skills.scene.articulation import estimate_articulation, estimate_light
-from mars_skills.scene.boxes import fit_model_box, fit_yaw_box
+from mars_skills.scene.boxes import fit_model_box, fit_yaw_box, robust_top
 from mars_skills.scene.graph import (
     ArticulationState,
     LightState,
@@ -47,6 +52,7 @@ from mars_skills.sim.scene_spec import SceneSpec
 
 OBSERVED_TRIM = 3  # boxes fitted to bare points ignore 3 extreme points a side (depth noise)
 SUPPORT_SLAB_M = 0.02  # a support surface's part: its top 2 cm
+NOISY_DEPTH_M = 0.001  # depth scatter (σ) above which a model's top is found robustly
 STAGES = ("segment", "lift", "boxes", "articulation", "tracking", "relations", "grasps", "graph")
 
 
@@ -101,11 +107,15 @@ class Perception:
         self.tracker = Tracker(self.config.max_hidden_s)
         self._shapes: dict[str, NodeShape] = {}
         self.timings_ms: dict[str, float] = {}
+        self._now = self.map  # this update's map: posed where the segmenter found fixtures
 
     def reset(self) -> None:
-        """Forget all tracks (a new episode)."""
+        """Forget all tracks (a new episode); resets the segmenter too where it has state."""
         self.tracker.reset()
         self._shapes.clear()
+        reset = getattr(self.segmenter, "reset", None)
+        if callable(reset):
+            reset()
 
     # ------------------------------------------------------------------ pipeline
     def update(self, obs: Observation) -> SceneGraph:
@@ -116,6 +126,7 @@ class Perception:
         if reason:
             return self._empty(obs, robot, reason, clock)
         seg = self.segmenter.segment(obs)
+        self._now = seg.scene_map or self.map
         clock.lap("segment")
         if not seg.segments or (not seg.masks and seg.points is None):
             return self._empty(obs, robot, seg.reason or "the segmenter found nothing", clock)
@@ -163,9 +174,9 @@ class Perception:
 
     def _unseen(self, ids: set[str]) -> tuple[UnseenObject, ...]:
         """The scene file's free objects that are not among `ids` (never seen, or lost).
-        Empty when the nodes are not named after the scene file's objects (a segmenter that
+        Empty when no node is named after a scene file's object (a segmenter that
         identifies nothing): then nobody knows what is missing."""
-        if not ids <= set(self.map.objects):
+        if not ids & set(self.map.objects):
             return ()
         return tuple(
             UnseenObject(
@@ -191,8 +202,9 @@ class Perception:
         self, obs: Observation, seg: Segmentation, clock: _Clock
     ) -> tuple[list[_Seen], list[CameraFrame]]:
         counts: dict[int, dict[int, int]] = {}
+        weight = seg.pixels_per_point
         if seg.points is not None:
-            lifted, counts = seg.points, _counts_from_points(seg.points)
+            lifted, counts = seg.points, _counts_from_points(seg.points, weight)
             cam_names = list(seg.points.cameras)
         else:
             cam_names = list(seg.masks)
@@ -218,17 +230,18 @@ class Perception:
         t_art = 0.0
         for key in sorted(seg.segments):
             info, per_cam, idx = seg.segments[key], counts.get(key, {}), groups.get(key)
-            n = len(idx) if idx is not None else sum(per_cam.values())
+            n = round(len(idx) * weight) if idx is not None else sum(per_cam.values())
             if n < self.config.min_points:
                 continue
-            mo = self.map.objects.get(info.object_name or "")
+            mo = self._now.objects.get(info.object_name or "")
             if mo is not None and not mo.free:
                 t0 = time.perf_counter()
                 seen.append(self._fixture(mo, lifted, idx, cam_pos, n, per_cam, colour))
                 t_art += time.perf_counter() - t0
             elif idx is not None:
                 view = view_direction_xy(lifted.p_world_m[idx], lifted, idx, cams)
-                seen.append(self._movable(info, mo, lifted.p_world_m[idx], view, n, per_cam))
+                pts = lifted.p_world_m[idx]
+                seen.append(self._movable(info, mo, pts, view, n, per_cam, seg.depth_noise_m))
         self._carry(seen)
         clock.add("articulation", t_art)
         clock.lap("boxes", minus=t_art)
@@ -239,10 +252,10 @@ class Perception:
         ancestor: pose them at the ancestor's estimated displacement."""
         values = {s.name: s.articulation.value for s in seen if s.articulation is not None}
         for s in seen:
-            mo = self.map.objects.get(s.name or "")
+            mo = self._now.objects.get(s.name or "")
             if mo is None or mo.free or mo.carrier not in values:
                 continue
-            carrier = self.map.objects[mo.carrier].articulation  # type: ignore[index]
+            carrier = self._now.objects[mo.carrier].articulation  # type: ignore[index]
             if carrier is None:
                 continue
             box, parts = mo.geometry_carried(carrier, values[mo.carrier])
@@ -256,13 +269,16 @@ class Perception:
         view_xy: np.ndarray,
         n: int,
         per_cam: dict[int, int],
+        noise_m: float = 0.0,
     ) -> _Seen:
-        """A free object (its known shape posed on its points) or an anonymous cluster."""
+        """A free object (its known shape posed on its points) or an anonymous cluster;
+        `noise_m` the depth scatter the segmenter measured (σ, m)."""
         if mo is not None:  # named objects: drop stray pixels; clusters are clean already
             pts = pts[inlier_mask(pts)]
         box = None
         if mo is not None and self.config.object_models:
-            box = fit_model_box(pts, mo.model_extents_m, view_xy)
+            top_m = robust_top(pts[:, 2], noise_m) if noise_m > NOISY_DEPTH_M else None
+            box = fit_model_box(pts, mo.model_extents_m, view_xy, top_m=top_m)
         source: NodeSource = "observed" if box is None else "model"
         box = box if box is not None else fit_yaw_box(pts, trim=OBSERVED_TRIM)
         shape = NodeShape("", box, box.aabb()[None], True, mo.subject if mo else True)
@@ -303,7 +319,9 @@ class Perception:
         if mo.articulation is not None and idx is not None:
             pts = lifted.p_world_m[idx]
             state = estimate_articulation(mo.articulation, pts, cam_pos[lifted.camera[idx]])
-            if state is not None:
+            if state is not None and mo.articulation.joint.type == "slide":
+                box, parts = mo.geometry_slid(mo.articulation.axis_world * state.value)
+            elif state is not None:
                 box, parts = mo.geometry_at(mo.articulation.T_world_part(state.value))
         if mo.light is not None and idx is not None:
             lit = idx[colour[lifted.camera[idx]]]
@@ -386,14 +404,15 @@ def _input_problem(obs: Observation) -> str:
     return ""
 
 
-def _counts_from_points(points: LiftedPoints) -> dict[int, dict[int, int]]:
+def _counts_from_points(points: LiftedPoints, weight: float = 1.0) -> dict[int, dict[int, int]]:
+    """Pixels per segment key per camera index, each point standing for `weight` pixels."""
     counts: dict[int, dict[int, int]] = {}
     if len(points) == 0:
         return counts
     n_cam = max(len(points.cameras), 1)
     bc = np.bincount(points.key * n_cam + points.camera)
     for flat in np.flatnonzero(bc):
-        counts.setdefault(int(flat // n_cam), {})[int(flat % n_cam)] = int(bc[flat])
+        counts.setdefault(int(flat // n_cam), {})[int(flat % n_cam)] = round(bc[flat] * weight)
     return counts
 
 

@@ -8,6 +8,7 @@ of spatial relations; parts (a drawer of the desk) are only their objects.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -56,8 +57,17 @@ class MapObject:
 
     def geometry_carried(self, carrier: ArticulatedPart, value: float) -> tuple[YawBox, np.ndarray]:
         """Geometry when the jointed ancestor `carrier` is displaced by `value` (m or rad)."""
+        if carrier.joint.type == "slide":  # a pure translation: no refit needed
+            return self.geometry_slid(carrier.axis_world * value)
         T = carrier.T_world_part(value) @ np.linalg.inv(carrier.T_world_rest) @ self.T_rest
         return self.geometry_at(T)
+
+    def geometry_slid(self, d_world_m: np.ndarray) -> tuple[YawBox, np.ndarray]:
+        """(box, parts (P, 2, 3)) of the object at rest translated by `d_world_m` (3,): the
+        same as `geometry_at` of the translated pose, without refitting the box."""
+        d = np.asarray(d_world_m, dtype=float)
+        box = YawBox(self.rest_box.center_m + d, self.rest_box.extents_m, self.rest_box.yaw_rad)
+        return box, self.rest_parts + d
 
     def geometry_at(self, T_world_object: np.ndarray) -> tuple[YawBox, np.ndarray]:
         """(box, parts (P, 2, 3)) of the object at world pose `T_world_object` (4, 4)."""
@@ -67,6 +77,25 @@ class MapObject:
 
     def caption(self, extents_m: np.ndarray | tuple[float, ...]) -> str:
         return caption_words(self.label, self.color, extents_m)
+
+    def moved(self, T_offset: np.ndarray) -> MapObject:
+        """This object with its rest pose (and joint frame) moved by the world transform
+        `T_offset` (4, 4): `T_rest' = T_offset @ T_rest`."""
+        T_rest = T_offset @ self.T_rest
+        art = self.articulation
+        if art is not None:
+            art = dataclasses.replace(
+                art,
+                T_world_rest=T_offset @ art.T_world_rest,
+                axis_world=T_offset[:3, :3] @ art.axis_world,
+            )
+        return dataclasses.replace(
+            self,
+            T_rest=T_rest,
+            rest_box=fit_yaw_box(self.shapes.corners(T_rest, collide_only=True)),
+            rest_parts=self.shapes.aabbs(T_rest),
+            articulation=art,
+        )
 
 
 def size_word(extents_m: np.ndarray | tuple[float, ...]) -> str:
@@ -115,3 +144,12 @@ class SceneMap:
                 aliases=o.aliases,
             )
         return cls(objects, T_world_base)
+
+    def shifted(self, T_offset: np.ndarray) -> SceneMap:
+        """The map with every fixture (not free) moved by the world transform `T_offset`
+        (4, 4): the fixture map posed where perception estimated it (`map_offset.py`). Free
+        objects, whose nominal pose nobody uses, and the robot base stay."""
+        return SceneMap(
+            {k: o if o.free else o.moved(T_offset) for k, o in self.objects.items()},
+            self.T_world_base,
+        )

@@ -2,21 +2,27 @@
 
 `SimSegmenter` reads the renderer's object-id buffer (the default in simulation: exact masks
 and object names). `GeometricSegmenter` (in `geometric.py`) needs no learned model and no ids:
-support-plane removal and clustering of the fused point cloud, what a user with a real RGB-D
-camera and no detector can run. A learned detector would be a third implementation.
+given the scene file it locates the fixture map and matches point clusters to the declared
+objects (`map_matching.py`); without one, support-plane removal and clustering of the fused
+point cloud with colour and shape words, what a user with a real RGB-D camera and no model of
+the scene can run. A learned detector would be a third implementation. A segmenter with a
+`reset()` method has it called by `Perception.reset` (a new episode).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 
 from mars_skills.observation import Observation
 from mars_skills.scene.lifting import LiftedPoints
 from mars_skills.scene.relation import ROBOT_NODE
+
+if TYPE_CHECKING:
+    from mars_skills.scene.scene_map import SceneMap
 
 SegmenterName = Literal["sim", "geometric"]
 SEGMENTERS: tuple[SegmenterName, ...] = ("sim", "geometric")
@@ -38,13 +44,20 @@ class SegmentInfo:
 class Segmentation:
     """masks: camera name -> (H, W) int32 segment keys (-1 = no object); segments by key.
     `points`: the fused, labelled points when the segmenter lifted them already (so
-    perception does not lift twice). An empty result says why in `reason`."""
+    perception does not lift twice). An empty result says why in `reason`. `scene_map`: the
+    scene map posed where the segmenter located the fixtures (None: the scene file's pose);
+    `pixels_per_point`: how many image pixels each lifted point stands for (a segmenter that
+    lifts every n-th pixel on both axes: n²); `depth_noise_m`: the depth scatter the segmenter
+    measured (σ, m; 0: exact or unknown)."""
 
     masks: Mapping[str, np.ndarray]
     segments: Mapping[int, SegmentInfo]
     points: LiftedPoints | None = None
     reason: str = ""
     timings_ms: Mapping[str, float] = field(default_factory=dict)
+    scene_map: SceneMap | None = None
+    pixels_per_point: float = 1.0
+    depth_noise_m: float = 0.0
 
 
 class Segmenter(Protocol):
@@ -88,7 +101,9 @@ class SimSegmenter:
 
 
 def make_segmenter(name: str, **kwargs: object) -> Segmenter:
-    """`"sim"` or `"geometric"`; raises UnknownNameError naming the valid options."""
+    """`"sim"` or `"geometric"`; raises UnknownNameError naming the valid options. The
+    geometric one takes `robot=`, `T_world_base=` and `scene=` (the SceneSpec whose objects
+    it matches; without it, anonymous clusters); the sim one ignores them."""
     from mars_skills.errors import UnknownNameError
 
     if name == "sim":

@@ -26,6 +26,7 @@ OPEN_FILL = 0.5
 _FACES = np.array(
     [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]
 )
+_FACES_NEXT = _FACES[:, [1, 2, 3, 0]]  # each face corner's successor
 
 
 def silhouette_px(box: YawBox, frame: CameraFrame) -> float:
@@ -42,7 +43,7 @@ def silhouette_px(box: YawBox, frame: CameraFrame) -> float:
     h, w = frame.depth_m.shape[:2]
     if u.min() >= 0 and v.min() >= 0 and u.max() <= w and v.max() <= h:
         fu, fv = u[_FACES], v[_FACES]
-        signed = 0.5 * (fu * np.roll(fv, -1, axis=1) - fv * np.roll(fu, -1, axis=1)).sum(axis=1)
+        signed = 0.5 * (fu * v[_FACES_NEXT] - fv * u[_FACES_NEXT]).sum(axis=1)
         # image v points down, so faces turned to the camera have negative signed area here
         return float(np.maximum(-signed, 0.0).sum())
     uv = np.c_[u, v]

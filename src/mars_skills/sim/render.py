@@ -4,6 +4,12 @@ Rendering uses MuJoCo's offscreen OpenGL context. With no display the package se
 (`MUJOCO_GL=egl`, software Mesa on a laptop without GPU) unless the user set MUJOCO_GL already
 (`mars_skills/__init__.py` sets it before MuJoCo is first imported).
 Frames are deterministic: the same state gives the same pixels.
+
+With the world's sensor noise (`World.noise`, `mars_skills.sim.noise`) depth and colour get
+noise and holes, and each frame's `T_world_camera` is the camera's nominal (calibrated) pose,
+not the true one it was rendered from. The noise of a frame is drawn from the reset seed, the
+camera, the image kind and the physics step: the same seed and step give the same frame, and
+rendering twice in one step gives the same noise (one exposure per step).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import numpy as np
 from mars_skills.errors import MarsError, UnknownNameError
 from mars_skills.observation import BACKGROUND, CameraFrame, Observation
 from mars_skills.sim.framebuffer import Framebuffer
+from mars_skills.sim.noise import noise_rng, noisy_depth, noisy_rgb
 from mars_skills.sim.world import World
 
 WRIST = "wrist"
@@ -26,6 +33,7 @@ _WRIST_MJ = "robot/wrist_camera"
 _OPENCV_FROM_MJ = np.diag([1.0, -1.0, -1.0])  # MuJoCo camera axes (y up, looks -z) -> OpenCV
 Mode = Literal["rgb", "depth", "segmentation"]
 MODES: tuple[Mode, ...] = ("rgb", "depth", "segmentation")
+_STREAM_FRAMES = 3  # noise stream of rendered frames (`noise_rng`)
 
 
 def intrinsics(fovy_deg: float, width: int, height: int) -> np.ndarray:
@@ -108,9 +116,22 @@ class Cameras:
             depth[~is_geom] = np.nan  # nothing there: a depth camera reports no return
             seg = np.where(is_geom, self._seg_lut[np.clip(geom_ids, 0, None)], BACKGROUND)
             seg = seg.astype(np.int32)
-        R = d.cam_xmat[cid].reshape(3, 3) @ _OPENCV_FROM_MJ
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, d.cam_xpos[cid]
+        noise = self.world.noise
+        if noise.is_exact:
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = d.cam_xmat[cid].reshape(3, 3), d.cam_xpos[cid]
+        else:
+            T = self.world.T_world_camera_nominal(cid)
+            if not noise.images_exact:
+                step = round(self.world.time_s / self.world.timestep_s)
+                if rgb is not None:
+                    rgb = noisy_rgb(
+                        rgb, noise, noise_rng(self.world.seed, _STREAM_FRAMES, cid, 0, step)
+                    )
+                if depth is not None and "depth" in modes:
+                    rng = noise_rng(self.world.seed, _STREAM_FRAMES, cid, 1, step)
+                    depth = noisy_depth(depth, noise, rng)
+        T[:3, :3] = T[:3, :3] @ _OPENCV_FROM_MJ
         K = intrinsics(float(m.cam_fovy[cid]), width, height)
         return CameraFrame(
             name=camera,

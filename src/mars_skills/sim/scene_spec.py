@@ -18,6 +18,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from mars_skills.sim.noise import NOISE_PRESETS
 from mars_skills.sim.tasks.predicates import GoalSpec
 
 Vec3 = tuple[float, float, float]
@@ -163,6 +164,40 @@ class CameraSpec(_Strict):
     height: int = 240
 
 
+class SensorsSpec(_Strict):
+    """How far the scene's sensors and map are from the truth (`mars_skills.sim.noise`): a
+    preset, and optional overrides of its figures. A caller's choice (`--noise`) replaces
+    `noise`; the overrides refine every preset but `none`."""
+
+    noise: str = "none"
+    depth_sigma_m: float | None = Field(None, ge=0)
+    depth_sigma_per_m2: float | None = Field(None, ge=0)
+    edge_jump_per_m: float | None = Field(None, gt=0)
+    edge_min_step_m: float | None = Field(None, ge=0)
+    edge_hole_prob: float | None = Field(None, ge=0, le=1)
+    dropout_prob: float | None = Field(None, ge=0, le=1)
+    rgb_sigma: float | None = Field(None, ge=0)
+    calibration_sigma_m: float | None = Field(None, ge=0)
+    calibration_max_m: float | None = Field(None, ge=0)
+    calibration_sigma_deg: float | None = Field(None, ge=0)
+    calibration_max_deg: float | None = Field(None, ge=0, le=10)
+    fixture_shift_m: float | None = Field(None, ge=0, le=0.2)
+    fixture_yaw_deg: float | None = Field(None, ge=0, le=10)
+
+    @field_validator("noise")
+    @classmethod
+    def _known_preset(cls, v: str) -> str:
+        if v not in NOISE_PRESETS:
+            raise ValueError(
+                f"unknown noise preset {v!r}; valid: {', '.join(sorted(NOISE_PRESETS))}"
+            )
+        return v
+
+    def overrides(self) -> dict[str, float]:
+        """The figures the file sets, by `SensorNoise` field name."""
+        return {k: v for k, v in self.model_dump(exclude={"noise"}).items() if v is not None}
+
+
 class RobotPlacement(_Strict):
     """Where the arm's base stands; per-robot overrides for arms of different reach."""
 
@@ -209,6 +244,7 @@ class SceneSpec(_Strict):
     indicators: tuple[IndicatorSpec, ...] = ()
     cameras: tuple[CameraSpec, ...]
     tasks: tuple[TaskSpec, ...] = ()
+    sensors: SensorsSpec = Field(default_factory=SensorsSpec)
 
     @model_validator(mode="after")
     def _references_resolve(self) -> SceneSpec:

@@ -23,6 +23,8 @@ from mars_skills.scene.graph import SceneGraph
 from mars_skills.scene.perception import Perception
 from mars_skills.scene.segmenters import make_segmenter
 from mars_skills.scene.truth import truth_of_world
+from mars_skills.sensing import Sensing
+from mars_skills.sim.noise import SensorNoise
 from mars_skills.sim.render import MODES, WRIST, Cameras, Mode
 from mars_skills.sim.scene_spec import SceneSpec
 from mars_skills.sim.start_grasp import put_in_gripper
@@ -48,8 +50,11 @@ class SimSession:
         segmenter: SegmenterName = "sim",
         cameras: tuple[str, ...] | None = None,
         executor: ExecutorConfig | None = None,
+        noise: str | SensorNoise | None = None,
     ) -> None:
-        self.world = World(scene, robot=robot, vacuum_mode=vacuum_mode)
+        """`noise`: a preset name (`none`, `realsense`), a SensorNoise, or None for the scene
+        file's `[sensors]` choice (`mars_skills.sim.noise`); read back as `self.noise`."""
+        self.world = World(scene, robot=robot, vacuum_mode=vacuum_mode, noise=noise)
         self.cameras = Cameras(self.world)
         static = [c for c in self.cameras.names if c != WRIST]
         self.camera_names = tuple(cameras) if cameras is not None else tuple(static[:2])
@@ -61,17 +66,24 @@ class SimSession:
             make_segmenter("sim")
             if segmenter == "sim"
             else make_segmenter(
-                segmenter, robot=self.world.robot, T_world_base=self.world.T_world_base
+                segmenter,
+                robot=self.world.robot,
+                T_world_base=self.world.T_world_base,
+                scene=self.world.scene,
             )
         )
         self.perception = Perception(
             self.world.scene, self.world.robot, self.world.T_world_base, seg
         )
         self.graph_source: GraphSource = graph
-        # the geometric segmenter needs colour in every frame; the sim one only for lights
+        self.segmenter_name: SegmenterName = segmenter
+        # the geometric segmenter needs colour in every frame and never sees the renderer's
+        # ids (they are not rendered at all); the sim one needs colour only for lights
         self._needs_rgb_always = segmenter != "sim"
         needs_rgb = self._needs_rgb_always or bool(self.world.scene.indicators)
         self._modes: tuple[Mode, ...] = MODES if needs_rgb else ("depth", "segmentation")
+        if segmenter != "sim":
+            self._modes = ("rgb", "depth")
         self.executor = Executor(self.world, self.view, executor)
         self.frame_hook: Callable[[], None] | None = None
         self.initial_articulations: dict[str, float] = {}
@@ -86,6 +98,16 @@ class SimSession:
     @property
     def robot(self) -> RobotSpec:
         return self.world.robot
+
+    @property
+    def sensing(self) -> Sensing:
+        """What this session perceives with (recorded with every figure it gives)."""
+        return Sensing(self.segmenter_name, self.noise.name, self.graph_source)
+
+    @property
+    def noise(self) -> SensorNoise:
+        """The sensor noise this session runs with (`noise.name`: the preset)."""
+        return self.world.noise
 
     def set_start(self, task: Task) -> None:
         """Start from `task`'s declared start after every reset (replacing any start set

@@ -21,6 +21,14 @@ from mars_skills.errors import MarsError, UnknownNameError
 from mars_skills.observation import GripperState, Proprioception
 from mars_skills.robots import RobotSpec, get_robot
 from mars_skills.sim.builder import build_spec, quat_from_euler_deg
+from mars_skills.sim.noise import (
+    FixtureShift,
+    SensorNoise,
+    draw_calibration_error,
+    draw_fixture_shift,
+    noise_rng,
+    resolve_noise,
+)
 from mars_skills.sim.scene_loader import load_scene
 from mars_skills.sim.scene_spec import SceneSpec
 from mars_skills.sim.snapshot import ROBOT, ObjectState, WorldSnapshot
@@ -32,6 +40,7 @@ _N_ARM = 6
 _HOLD_KP_PER_NM = 12.0  # joint-hold stiffness: Kp_i = 12 rad⁻¹ × torque limit_i
 _HOLD_ZETA = 1.0
 SETTLE_S = 0.1  # simulated settling after a reset
+_STREAM_FIXTURES, _STREAM_CALIBRATION = 1, 2  # noise streams of a reset (`noise_rng`)
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:
@@ -43,7 +52,13 @@ def _as_slice(index: np.ndarray) -> slice | np.ndarray:
 
 
 class World:
-    """A scene with an arm. `World("calvin", robot="ur10e")`; call `reset(seed)` before use."""
+    """A scene with an arm. `World("calvin", robot="ur10e")`; call `reset(seed)` before use.
+
+    `noise` (`mars_skills.sim.noise`): a preset name, a SensorNoise, or None for the scene
+    file's `[sensors]` choice (default `none`: exact sensors and map). With noise, each reset
+    also moves the fixtures (and the free objects' initial poses with them) and miscalibrates
+    every camera for the seed; `Cameras` adds the image noise and reports nominal poses.
+    """
 
     def __init__(
         self,
@@ -51,12 +66,16 @@ class World:
         robot: str | RobotSpec | None = None,
         *,
         vacuum_mode: VacuumMode = "adhesion",
+        noise: str | SensorNoise | None = None,
     ) -> None:
         self.scene = scene if isinstance(scene, SceneSpec) else load_scene(scene)
         if robot is None:
             robot = self.scene.robot.default
         self.robot = robot if isinstance(robot, RobotSpec) else get_robot(robot)
         self.vacuum_mode: VacuumMode = vacuum_mode
+        sensors = self.scene.sensors
+        self.noise = resolve_noise(noise, sensors.noise, sensors.overrides())
+        self.seed = 0  # the last reset's seed
         try:
             self.model = build_spec(self.scene, self.robot, vacuum_mode).compile()
         except ValueError as e:  # MuJoCo compile errors are about the scene's content
@@ -73,6 +92,16 @@ class World:
         self._driver_pressed: dict[str, bool] = {}
         self._vacuum_cmd = False
         self._held = -1  # object index the suction cup is sealed on, -1 for none
+        m = self.model
+        # the file's (nominal) poses of cameras and top-level fixtures: noise moves the true ones
+        self._cam_pos0, self._cam_quat0 = m.cam_pos.copy(), m.cam_quat.copy()
+        self._fixture_bodies = [
+            self._body[o.name] for o in self.scene.objects if not o.free and o.parent is None
+        ]
+        self._body_pos0, self._body_quat0 = m.body_pos.copy(), m.body_quat.copy()
+        pivot = m.body_pos[self._fixture_bodies].mean(axis=0) if self._fixture_bodies else None
+        self._fixture_pivot_m = np.zeros(3) if pivot is None else np.array([*pivot[:2], 0.0])
+        self.fixture_shift: FixtureShift | None = None  # the last reset's, None without noise
 
     # ------------------------------------------------------------------ indices
     def _index(self) -> None:
@@ -167,7 +196,9 @@ class World:
     def reset(self, seed: int) -> None:
         """Put the scene in its initial state for `seed`: same seed, same state, bit for bit."""
         rng = np.random.default_rng(seed)
+        self.seed = seed
         mujoco.mj_resetData(self.model, self.data)
+        shift = self._perturb(seed) if not self.noise.is_exact else None
         for o in self.scene.objects:
             if o.free:
                 pos = np.array(o.pos, dtype=float)
@@ -176,6 +207,8 @@ class World:
                     pos[0] += rng.uniform(*o.randomize.dx)
                     pos[1] += rng.uniform(*o.randomize.dy)
                     yaw = rng.uniform(*o.randomize.dyaw_deg)
+                if shift is not None:
+                    pos, yaw = shift.apply(pos), yaw + shift.dyaw_deg
                 euler = (o.euler_deg[0], o.euler_deg[1], o.euler_deg[2] + yaw)
                 self._write_free(o.name, pos, quat_from_euler_deg(euler))
             elif o.joint is not None:
@@ -205,6 +238,51 @@ class World:
         self.step(round(SETTLE_S / self.timestep_s))
         self.data.time = 0.0
         mujoco.mj_forward(self.model, self.data)
+
+    def _perturb(self, seed: int) -> FixtureShift | None:
+        """Noise of reset `seed` on the model: the true fixture poses (returned, for the free
+        objects to follow) and the true camera poses, from the file's nominal ones."""
+        m, noise = self.model, self.noise
+        m.cam_pos[:], m.cam_quat[:] = self._cam_pos0, self._cam_quat0
+        m.body_pos[:], m.body_quat[:] = self._body_pos0, self._body_quat0
+        if noise.calibration_sigma_m or noise.calibration_sigma_deg:
+            cal = noise_rng(seed, _STREAM_CALIBRATION)
+            for cid in range(m.ncam):
+                err = draw_calibration_error(noise, cal)
+                flat = np.zeros(9)
+                mujoco.mju_quat2Mat(flat, self._cam_quat0[cid])
+                R0 = flat.reshape(3, 3)
+                # in the camera's own frame: the camera sits dp off and turned by R
+                m.cam_pos[cid] = self._cam_pos0[cid] + R0 @ err.dp_m
+                q = np.zeros(4)
+                mujoco.mju_mat2Quat(q, (R0 @ err.R).reshape(-1))
+                m.cam_quat[cid] = q
+        self.fixture_shift = None
+        if not noise.moves_fixtures:
+            return None
+        shift = draw_fixture_shift(noise, noise_rng(seed, _STREAM_FIXTURES), self._fixture_pivot_m)
+        q_turn = quat_from_euler_deg((0.0, 0.0, shift.dyaw_deg))
+        for b in self._fixture_bodies:
+            m.body_pos[b] = shift.apply(self._body_pos0[b])
+            q = np.zeros(4)
+            mujoco.mju_mulQuat(q, q_turn, self._body_quat0[b])
+            m.body_quat[b] = q
+        self.fixture_shift = shift
+        return shift
+
+    def T_world_camera_nominal(self, camera_id: int) -> np.ndarray:
+        """(4, 4) pose of MuJoCo camera `camera_id` (MuJoCo camera axes) as calibrated: the
+        file's pose of the camera on its body, at the body's true pose. With no calibration
+        error it equals the true pose."""
+        m, d = self.model, self.data
+        b = m.cam_bodyid[camera_id]
+        R_body = d.xmat[b].reshape(3, 3)
+        R_cam = np.zeros(9)
+        mujoco.mju_quat2Mat(R_cam, self._cam_quat0[camera_id])
+        T = np.eye(4)
+        T[:3, :3] = R_body @ R_cam.reshape(3, 3)
+        T[:3, 3] = d.xpos[b] + R_body @ self._cam_pos0[camera_id]
+        return T
 
     def step(self, n: int = 1) -> None:
         """Advance physics `n` timesteps, applying the arm command and the indicator logic."""
