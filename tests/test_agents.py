@@ -10,10 +10,10 @@ from typer.testing import CliRunner
 
 from mars_skills.agents.intent import GroundingError, ground
 from mars_skills.agents.offline import OfflineMonitor, OfflinePlanner
+from mars_skills.backends.sim import SimSession
 from mars_skills.cli import app
 from mars_skills.loop import LoopConfig, run_loop
 from mars_skills.memory import SkillMemory
-from mars_skills.sim.session import SimSession
 from mars_skills.sim.tasks import get_task
 from mars_skills.trace import Trace, read_events
 

@@ -9,8 +9,8 @@ import pytest
 
 from mars_skills.agents.offline import OfflineMonitor, OfflinePlanner
 from mars_skills.agents.protocol import MonitorContext, Verdict
+from mars_skills.backends.sim import SimSession
 from mars_skills.loop import LoopConfig, run_loop
-from mars_skills.sim.session import SimSession
 from mars_skills.sim.tasks import get_task
 
 

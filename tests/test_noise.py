@@ -287,8 +287,8 @@ def test_oracles_judge_the_true_state(calvin, tabletop):
 
 
 def test_session_and_benchmark_record_the_preset():
+    from mars_skills.backends.sim import SimSession
     from mars_skills.bench.graph_accuracy import run_scene
-    from mars_skills.sim.session import SimSession
 
     with SimSession("tabletop", "ur10", noise="realsense") as session:
         assert session.noise is REALSENSE

@@ -40,10 +40,10 @@ from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
 from pydantic import ValidationError
 
+from mars_skills.backends.sim import SimSession
 from mars_skills.control.report import ExecutionReport
 from mars_skills.control.safety import EventKind, SafetyLimits, safety_limits
 from mars_skills.robots import RobotSpec
-from mars_skills.sim.session import SimSession
 from mars_skills.sim.world import World
 from mars_skills.skill import Skill
 

@@ -12,10 +12,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from mars_skills.backends.sim import SimSession
 from mars_skills.cli import main
 from mars_skills.errors import MarsError, SceneFileError, UnknownNameError
 from mars_skills.sim.scene_loader import load_scene, parse_scene
-from mars_skills.sim.session import SimSession
 from mars_skills.sim.snapshot import ObjectState, WorldSnapshot
 from mars_skills.sim.start_grasp import put_in_gripper
 from mars_skills.sim.tasks import get_task, tasks_for

@@ -35,15 +35,14 @@ from mars_skills.agents.protocol import (
     Stop,
     Verdict,
 )
+from mars_skills.backends.protocol import Backend
+from mars_skills.control.report import step_succeeded
 from mars_skills.memory import ObjectDescriptor, SkillMemory
 from mars_skills.memory.record import record_id
 from mars_skills.scene.graph import SceneGraph, diff
-from mars_skills.sim.session import SimSession, step_succeeded
 from mars_skills.sim.tasks.task import Task
 from mars_skills.skill import Skill
 from mars_skills.trace import Trace
-
-IMAGE_CAMERA = "front"
 
 
 @dataclass(frozen=True)
@@ -170,7 +169,7 @@ def _retrieve(
 
 
 def run_loop(
-    session: SimSession,
+    session: Backend,
     instruction: str,
     planner: Planner,
     monitor: Monitor | None,
@@ -191,12 +190,12 @@ def run_loop(
         seed = config.seed + k
         wall0 = time.perf_counter()
         session.reset(seed)
-        start = session.world.snapshot()  # for the oracle only
+        start = session.snapshot()  # for the oracle only
         tr = TrialResult(trial=k, seed=seed, success=None, skills_executed=0)
         history: list[HistoryEntry] = []
         counted: set[str] = set()  # memory records whose outcome this trial has counted
         graph = first = session.graph()
-        image = session.cameras.render(IMAGE_CAMERA, ("rgb",)).rgb
+        image = session.image()
         trace.event("trial_start", k, 0, seed=seed, instruction=instruction)
         for step in range(config.max_skills):
             if progress is not None:
@@ -231,7 +230,7 @@ def run_loop(
             tr.skills_executed += 1
             trace.event("execution", k, step, report=report.to_dict())
             after = session.graph()
-            image_after = session.cameras.render(IMAGE_CAMERA, ("rgb",)).rgb
+            image_after = session.image()
             trace.image(k, step, "after", image_after)
             trace.graph(k, step, "after", after)
             verdict = _judge(
@@ -250,7 +249,7 @@ def run_loop(
             )
             scored: dict[str, Any] = {}
             if monitor is not None and task is not None:  # scoring only: no agent sees it
-                done_now = task.success(start, session.world.snapshot())
+                done_now = task.success(start, session.snapshot())
                 result.judgements.append((verdict.task_complete, done_now))
                 scored = {"oracle_task_done": done_now}
             trace.event("verdict", k, step, verdict=verdict, **scored)
@@ -285,16 +284,16 @@ def run_loop(
                 tr.judged_done = verdict.task_complete
             if verdict.outcome == "failure" and not verdict.reset:
                 # start the next attempt from the home posture, not from where this one stopped
-                session.executor.home()
+                session.home()
                 after = session.graph()
-                image_after = session.cameras.render(IMAGE_CAMERA, ("rgb",)).rgb
+                image_after = session.image()
                 trace.event("home", k, step)
             graph, image = after, image_after
             if verdict.reset:
                 tr.resets += 1
                 session.reset(seed)
                 graph = first = session.graph()
-                image = session.cameras.render(IMAGE_CAMERA, ("rgb",)).rgb
+                image = session.image()
                 trace.event("reset", k, step, reason=verdict.feedback)
         else:
             tr.stop_reason = f"skill budget of {config.max_skills} used"
@@ -303,8 +302,8 @@ def run_loop(
             result.trials.append(tr)
             break
         if task is not None:
-            session.world.step(round(0.5 / session.world.timestep_s))
-            tr.success = task.success(start, session.world.snapshot())
+            session.settle(0.5)
+            tr.success = task.success(start, session.snapshot())
             trace.event("oracle", k, tr.skills_executed, task=task.name, success=tr.success)
         tr.wall_s = time.perf_counter() - wall0
         result.trials.append(tr)

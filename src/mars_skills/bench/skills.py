@@ -82,7 +82,8 @@ def run_trial(
     sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
 ) -> dict[str, Any]:
     """One seeded trial in a fresh session (runs in a worker process)."""
-    from mars_skills.sim.session import SimSession, step_succeeded
+    from mars_skills.backends.sim import SimSession
+    from mars_skills.control.report import step_succeeded
     from mars_skills.sim.tasks import get_task
     from mars_skills.skill import Plan, load_document
 

@@ -185,10 +185,10 @@ def run(
 ) -> None:
     """Run MARS: the planner proposes skills, the executor runs them, the monitor judges and
     refines, successful skills go to memory. The oracle (--task) only scores."""
+    from mars_skills.backends.sim import SimSession
     from mars_skills.loop import LoopConfig, run_loop
     from mars_skills.memory import SkillMemory, default_memory_dir
     from mars_skills.outputs import check_writable_dir
-    from mars_skills.sim.session import SimSession
     from mars_skills.sim.tasks import get_task
     from mars_skills.trace import Trace
 

@@ -148,8 +148,8 @@ def run(
     as_json: JsonOpt = False,
 ) -> None:
     """Execute a skill (or plan) and print the execution report and, with --task, the oracle."""
+    from mars_skills.backends.sim import FrameRecorder, SimSession
     from mars_skills.sensing import Sensing
-    from mars_skills.sim.session import FrameRecorder, SimSession
     from mars_skills.sim.tasks import get_task
     from mars_skills.skill import load_document
 

@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from mars_skills.backends.protocol import Arm
 from mars_skills.control.arm_model import ArmModel
 from mars_skills.control.gripper import GripperLatch
 from mars_skills.control.ik import ArmIK, IKConfig
@@ -51,7 +52,7 @@ from mars_skills.control.targets import (
 from mars_skills.control.termination import check_termination
 from mars_skills.control.tool_frame import ToolFrameAdapter
 from mars_skills.scene.relation import Relation
-from mars_skills.sim.world import World
+from mars_skills.sim.scene_spec import SceneSpec
 from mars_skills.skill import MPCController, OSCController, Skill
 
 Observe = Callable[[bool], SceneView]
@@ -129,16 +130,23 @@ def _vec3(p: np.ndarray) -> tuple[float, float, float]:
 
 
 class Executor:
-    """Runs skills on one arm of a World. `observe()` returns the perceived scene view."""
+    """Runs skills on one arm (`backend`: any `backends.protocol.Arm`, a simulated world or a
+    lab arm). `observe()` returns the perceived scene view; `scene` is the scene file's
+    declarations (the joint axes of its jointed parts)."""
 
     def __init__(
-        self, world: World, observe: Observe, config: ExecutorConfig | None = None
+        self,
+        backend: Arm,
+        observe: Observe,
+        config: ExecutorConfig | None = None,
+        scene: SceneSpec | None = None,
     ) -> None:
-        self.world = world
+        self.backend = backend
+        self.scene = scene
         self.observe = observe
         self.config = config or ExecutorConfig()
-        T_base = world.T_world_base
-        self.arm = ArmModel.from_pose(world.robot, T_base)
+        T_base = backend.T_world_base
+        self.arm = ArmModel.from_pose(backend.robot, T_base)
         # commands at 80 % of the joint speed limits leave room for the joint controller's
         # transients under the safety monitor's 110 % stop
         # (streaming: tolerances far below the waypoint tolerance, or a reference a few mm away
@@ -152,15 +160,15 @@ class Executor:
                 orientation_tolerance_rad=1e-4,
             ),
         )
-        self.limits = safety_limits(world.robot)
-        self.monitor = RuntimeMonitor(world.robot, self.limits)
-        self.adapter = ToolFrameAdapter.for_robot(world.robot)
+        self.limits = safety_limits(backend.robot)
+        self.monitor = RuntimeMonitor(backend.robot, self.limits)
+        self.adapter = ToolFrameAdapter.for_robot(backend.robot)
         self.p_world_shoulder = (
-            T_base[:3, :3] @ np.array([0.0, 0.0, world.robot.dh[0].d_m]) + T_base[:3, 3]
+            T_base[:3, :3] @ np.array([0.0, 0.0, backend.robot.dh[0].d_m]) + T_base[:3, 3]
         )
-        self._n_phys = max(1, round(self.config.control_dt_s / world.timestep_s))
+        self._n_phys = max(1, round(self.config.control_dt_s / backend.timestep_s))
         self._on_tick: Callable[[], None] | None = None
-        self._cached: tuple[tuple[float, bytes], bool, SceneView] | None = None
+        self._cached: tuple[Hashable, bool, SceneView] | None = None
 
     # ------------------------------------------------------------------ public
     def run(self, skill: Skill, on_tick: Callable[[], None] | None = None) -> ExecutionReport:
@@ -169,7 +177,14 @@ class Executor:
         `on_tick` is called after every control tick (e.g. to record video frames)."""
         self._on_tick = on_tick
         wall0 = time.perf_counter()
-        t0 = self.world.time_s
+        t0 = self.backend.time_s
+        if isinstance(skill.controller, OSCController) and not self.backend.torque_mode:
+            return self._refuse(
+                skill,
+                "refused",
+                f"the {self.backend.robot.name} backend has no torque mode, which operational-"
+                "space control needs; use an mpc controller (joint targets) instead",
+            )
         view0 = self._view(colour=_needs_colour(skill.preconditions))
         pre = self._prepare(skill, view0)
         if isinstance(pre, ExecutionReport):
@@ -179,7 +194,7 @@ class Executor:
             out = self._run_mpc(skill, targets, p_grasp, t0)
         else:
             out = self._run_osc(skill, targets, p_grasp, t0)
-        self.world.hold_joints(self._q_in_range())
+        self.backend.hold_joints(self._q_in_range())
         view1 = self._view(colour=False)  # boxes only (the target's displacement)
         displacement = None
         if skill.target_object in view1.boxes:
@@ -194,7 +209,7 @@ class Executor:
             tcp_max_speed_m_s=round(tr.max_speed_m_s, 4),
             peak_contact_force_n=round(tr.peak_force_n, 2),
             gripper_events=tuple(out.gripper_events),
-            gripper_holding_at_end=self.world.gripper_state().holding,
+            gripper_holding_at_end=self.backend.gripper_state().holding,
             waypoints_reached=out.reached,
             waypoints_total=len(targets),
             target_displacement_m=displacement,
@@ -206,7 +221,7 @@ class Executor:
             skill=skill.name,
             status=out.status,
             reason=out.reason,
-            duration_s=round(self.world.time_s - t0, 4),
+            duration_s=round(self.backend.time_s - t0, 4),
             wall_time_s=round(time.perf_counter() - wall0, 4),
             telemetry=telemetry,
             safety_events=tuple(out.events),
@@ -217,7 +232,7 @@ class Executor:
     def home(self, speed_rad_s: float = 0.6, timeout_s: float = 10.0) -> bool:
         """Move the arm back to its home posture along a straight joint-space path (what an
         operator does after a stop); True once there. The runtime monitor still watches."""
-        w = self.world
+        w = self.backend
         q0 = w.joint_positions()
         q1 = np.asarray(w.robot.q_home_rad, float)
         duration = max(float(np.max(np.abs(q1 - q0))) / speed_rad_s, self.config.control_dt_s)
@@ -235,14 +250,13 @@ class Executor:
     def _q_in_range(self) -> np.ndarray:
         """The measured joints clipped into their range: MuJoCo's limits are soft, so a joint
         can sit a hair outside, and a target there would command past the limit."""
-        return np.clip(self.world.joint_positions(), self.arm.q_min_rad, self.arm.q_max_rad)
+        return np.clip(self.backend.joint_positions(), self.arm.q_min_rad, self.arm.q_max_rad)
 
     def _view(self, colour: bool = True) -> SceneView:
         """The perceived scene now, perceived once per instant and state of the world (and
         again only if colour is asked for and the last view had none). Colour costs a render
         pass per camera and is needed only for light states."""
-        # time alone repeats: the clock restarts at 0 after a reset
-        key = (self.world.time_s, self.world.data.qpos.tobytes())
+        key = self.backend.state_key()  # time alone repeats: a clock restarts after a reset
         c = self._cached
         if c is None or c[0] != key or (colour and not c[1]):
             self._cached = c = (key, colour, self.observe(colour))
@@ -286,14 +300,14 @@ class Executor:
         events = check_skill_limits(skill, self.limits)
         node = view.boxes[target]
         cand = skill.grasp_pose.candidate
-        p_base = self.world.T_world_base[:3, 3]
+        p_base = self.backend.T_world_base[:3, 3]
         try:
             T_grasp = view.grasps.get((target, cand))
             if T_grasp is None:
                 T_grasp = grasp_frame(node, cand, p_base)
             T_grasp = canonical_grasp(T_grasp, p_base)
             T_grasp = self._deepen(T_grasp, node)
-            p_tcp, _ = self.world.tcp_pose()
+            p_tcp, _ = self.backend.tcp_pose()
             axis = self._articulation_axis(target)
             targets = resolve_waypoints(
                 skill.controller.inputs.waypoints,
@@ -317,7 +331,7 @@ class Executor:
         events += check_targets(targets, self.p_world_shoulder, z_min, self.limits)
         if events:
             return self._refuse(skill, "refused", "; ".join(e.reason for e in events), events)
-        _, R_now = self.world.tcp_pose()
+        _, R_now = self.backend.tcp_pose()
         targets = self.adapter.to_tcp(targets, R_now)
         p_grasp = T_grasp[:3, 3] + T_grasp[:3, :3] @ np.asarray(skill.grasp_pose.offset_m)
         return targets, p_grasp, np.asarray(node.centroid_m, float).copy()
@@ -334,8 +348,8 @@ class Executor:
     def _articulation_axis(self, name: str) -> np.ndarray | None:
         """Opening direction of the joint that moves `name` (its own or an ancestor's), from
         the scene file's map; None if nothing moves it or the map does not know it."""
-        scene = self.world.scene
-        if name not in {o.name for o in scene.objects}:
+        scene = self.scene
+        if scene is None or name not in {o.name for o in scene.objects}:
             return None
         jointed = scene.jointed_ancestor(name)
         return None if jointed is None else np.asarray(scene.joint_axis_world(jointed))
@@ -366,7 +380,7 @@ class Executor:
     ) -> _Outcome:
         """The loop both controllers share. `tick(i, p, R, v)` advances physics one control
         period toward waypoint i and returns False on a controller failure."""
-        w, cfg = self.world, self.config
+        w, cfg = self.backend, self.config
         latch = GripperLatch(skill.gripper_policy)
         closed = latch.initial_closed()
         w.set_gripper_closed(closed)
@@ -489,7 +503,7 @@ class Executor:
                 workspace_max_m=tuple(hi),
             )
         )
-        cfg, w = self.config, self.world
+        cfg, w = self.config, self.backend
         plan = _Plan()
         solve_ms: list[float] = []
 
@@ -534,7 +548,7 @@ class Executor:
         gains = OSCGains(
             stiffness=hp.stiffness, damping_ratio=hp.damping_ratio, force_gain=hp.force_gain
         )
-        w, cfg = self.world, self.config
+        w, cfg = self.backend, self.config
         R_grasp = targets[0][:3, :3]
         frame = {"world": np.eye(3), "grasp": R_grasp}.get(inp.wrench_frame)
         if frame is None:
@@ -578,7 +592,7 @@ class Executor:
                     T_set,
                     wrench,
                     gains,
-                    w.torque_max_nm,
+                    np.asarray(w.robot.torque_max_nm, dtype=float),
                     q_null,
                 )
                 solve_ms.append(1000 * (time.perf_counter() - t_solve))

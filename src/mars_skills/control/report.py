@@ -7,6 +7,7 @@ from typing import Any, Literal
 
 from mars_skills.control.safety import SafetyEvent
 from mars_skills.scene.relation import Relation
+from mars_skills.skill import Skill
 
 ExecutionStatus = Literal[
     "terminated",  # the termination rule held on the scene graph
@@ -85,3 +86,9 @@ class ExecutionReport:
         d["termination_missing"] = [str(r) for r in self.termination_missing]
         d["termination_violated"] = [str(r) for r in self.termination_violated]
         return d
+
+
+def step_succeeded(skill: Skill, report: ExecutionReport) -> bool:
+    """As the executor sees it: the rule held, or the motion completed and there was no rule."""
+    has_rule = bool(skill.termination.required or skill.termination.forbidden)
+    return report.status == "terminated" or (report.status == "completed" and not has_rule)

@@ -117,9 +117,9 @@ def learn_transfer(
     """Fill `memory_dir` with what `robot` learns on the paper's cup and concave box (runs in
     a worker process); per task, the trials it took and whether one succeeded."""
     from mars_skills.agents.offline import OfflineMonitor, OfflinePlanner
+    from mars_skills.backends.sim import SimSession
     from mars_skills.loop import LoopConfig, run_loop
     from mars_skills.memory import SkillMemory
-    from mars_skills.sim.session import SimSession
     from mars_skills.sim.tasks import get_task
 
     memory = SkillMemory(memory_dir)
@@ -169,9 +169,9 @@ def run_cell(
 ) -> dict[str, Any]:
     """One (object, robot, task, memory, seed) cell (runs in a worker process)."""
     from mars_skills.agents.offline import OfflineMonitor, OfflinePlanner
+    from mars_skills.backends.sim import SimSession
     from mars_skills.loop import LoopConfig, run_loop
     from mars_skills.memory import SkillMemory
-    from mars_skills.sim.session import SimSession
     from mars_skills.sim.tasks import get_task
     from mars_skills.trace import Trace
 

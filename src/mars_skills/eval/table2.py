@@ -93,9 +93,9 @@ def run_one(
 ) -> dict[str, Any]:
     """One (task, variant, seed) cell from an empty memory (runs in a worker process)."""
     from mars_skills.agents.offline import OfflineMonitor, OfflinePlanner
+    from mars_skills.backends.sim import SimSession
     from mars_skills.loop import LoopConfig, run_loop
     from mars_skills.memory import SkillMemory
-    from mars_skills.sim.session import SimSession
     from mars_skills.sim.tasks import get_task
 
     session = SimSession(row.scene, robot=row.robot, **sensing.session_kwargs())

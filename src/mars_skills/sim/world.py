@@ -12,6 +12,7 @@ controllers get `Observation`s (`mars_skills.sim.render.Cameras`) and propriocep
 from __future__ import annotations
 
 import math
+from collections.abc import Hashable
 from pathlib import Path
 
 import mujoco
@@ -297,6 +298,16 @@ class World:
     def forward(self) -> None:
         """Recompute kinematics and contacts for the current state, without advancing time."""
         mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def torque_mode(self) -> bool:
+        """The simulated arm takes joint torques as well as joint targets (OSC needs them)."""
+        return True
+
+    def state_key(self) -> Hashable:
+        """Changes whenever the simulated state may have: (time, joint positions of the
+        whole model); time alone repeats, as the clock restarts at 0 after a reset."""
+        return (self.time_s, self.data.qpos.tobytes())
 
     @property
     def time_s(self) -> float:

@@ -1,6 +1,8 @@
-"""A simulated robot with its senses: world, cameras, perception and the skill executor.
+"""The MuJoCo backend: a simulated robot with its senses — world, cameras, perception and the
+skill executor — as the loop's `backends.protocol.Backend`.
 
-This is what the MARS loop and `mars skill run` drive. The executor and the termination check
+This is what the MARS loop and `mars skill run` drive; a lab backend gives the loop the same
+methods. The executor and the termination check
 see only the perceived scene graph (`graph="perception"`, the default); `graph="truth"` builds
 it from simulator ground truth instead, for debugging perception — never for reported figures.
 """
@@ -14,7 +16,7 @@ from typing import Literal
 import numpy as np
 
 from mars_skills.control.executor import Executor, ExecutorConfig
-from mars_skills.control.report import ExecutionReport
+from mars_skills.control.report import ExecutionReport, step_succeeded
 from mars_skills.control.scene_view import SceneView, view_of
 from mars_skills.errors import MarsError, UnknownNameError
 from mars_skills.observation import Observation
@@ -27,6 +29,7 @@ from mars_skills.sensing import Sensing
 from mars_skills.sim.noise import SensorNoise
 from mars_skills.sim.render import MODES, WRIST, Cameras, Mode
 from mars_skills.sim.scene_spec import SceneSpec
+from mars_skills.sim.snapshot import WorldSnapshot
 from mars_skills.sim.start_grasp import put_in_gripper
 from mars_skills.sim.tasks.task import Task
 from mars_skills.sim.world import World
@@ -84,7 +87,7 @@ class SimSession:
         self._modes: tuple[Mode, ...] = MODES if needs_rgb else ("depth", "segmentation")
         if segmenter != "sim":
             self._modes = ("rgb", "depth")
-        self.executor = Executor(self.world, self.view, executor)
+        self.executor = Executor(self.world, self.view, executor, self.world.scene)
         self.frame_hook: Callable[[], None] | None = None
         self.initial_articulations: dict[str, float] = {}
         self.initial_indicators: dict[str, bool] = {}
@@ -168,6 +171,22 @@ class SimSession:
                 break
         return reports
 
+    def image(self) -> np.ndarray:
+        """The planner's and the report's picture: RGB (H, W, 3) uint8 of the first camera."""
+        return self.cameras.render(self.camera_names[0], ("rgb",)).rgb
+
+    def home(self) -> bool:
+        """Move the arm back to its home posture (after a failed attempt); True once there."""
+        return self.executor.home()
+
+    def settle(self, seconds: float) -> None:
+        """Let the scene come to rest for `seconds` of its own time, the arm holding."""
+        self.world.step(round(seconds / self.world.timestep_s))
+
+    def snapshot(self) -> WorldSnapshot:
+        """Simulator ground truth, for a task oracle's scoring only (no agent sees it)."""
+        return self.world.snapshot()
+
     def close(self) -> None:
         """Release the render contexts (also on leaving a `with SimSession(...)` block)."""
         self.cameras.close()
@@ -177,12 +196,6 @@ class SimSession:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def step_succeeded(skill: Skill, report: ExecutionReport) -> bool:
-    """As the executor sees it: the rule held, or the motion completed and there was no rule."""
-    has_rule = bool(skill.termination.required or skill.termination.forbidden)
-    return report.status == "terminated" or (report.status == "completed" and not has_rule)
 
 
 class FrameRecorder:
