@@ -12,6 +12,7 @@ import typer
 
 from mars_skills.cli.common import bench_app, fail
 from mars_skills.cli.graph import graph
+from mars_skills.cli.lab import lab_app
 from mars_skills.cli.memory import memory_app
 from mars_skills.cli.novel import eval_novel
 from mars_skills.cli.run import eval_table2, report, run
@@ -28,6 +29,7 @@ app.add_typer(sim_app, name="sim")
 app.add_typer(skill_app, name="skill")
 app.add_typer(memory_app, name="memory")
 app.add_typer(bench_app, name="bench")
+app.add_typer(lab_app, name="lab")
 app.command("tasks")(tasks)
 app.command("graph")(graph)
 app.command("run")(run)

@@ -1,0 +1,88 @@
+"""`mars lab serve`: the simulated world served as the igus ReBeL's controller over CRI."""
+
+from __future__ import annotations
+
+import time
+from typing import Annotated
+
+import typer
+
+from mars_skills.cli.common import SceneOpt, SeedOpt, out, user_errors
+
+lab_app = typer.Typer(
+    no_args_is_help=True, help="The lab: the simulated world served as a real robot (CRI)."
+)
+
+
+@lab_app.command("serve")
+@user_errors
+def lab_serve(
+    scene: SceneOpt = "tabletop",
+    robot: Annotated[str, typer.Option("--robot", "-r", help="The arm; CRI serves rebel.")] = (
+        "rebel"
+    ),
+    cri_port: Annotated[
+        int,
+        typer.Option(
+            "--cri-port", min=0, max=65535, help="TCP port (iRC simulation: 3921-3931; 0: any)."
+        ),
+    ] = 3921,
+    host: Annotated[
+        str, typer.Option(help="Address to listen on (0.0.0.0 for other machines).")
+    ] = "127.0.0.1",
+    seed: SeedOpt = 0,
+    fault: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--fault",
+            help="Inject KIND@SECONDS after start (repeatable); kinds: link_loss, exec_error, "
+            "estop.",
+        ),
+    ] = None,
+    status_rate: Annotated[
+        float, typer.Option(min=1.0, max=250.0, help="STATUS messages per second.")
+    ] = 20.0,
+    watchdog: Annotated[
+        float, typer.Option(min=0.05, help="Keep-alive silence (s) that drops control.")
+    ] = 1.0,
+    duration: Annotated[
+        float | None, typer.Option(min=0.0, help="Stop after this many seconds (default: Ctrl-C).")
+    ] = None,
+) -> None:
+    """Serve the scene's world in real time as a CRI controller until Ctrl-C."""
+    from mars_skills.lab import CRIControllerSim, LabError, parse_fault
+    from mars_skills.sim.world import World
+
+    faults = [parse_fault(f) for f in fault or []]
+    world = World(scene, robot=robot)
+    sim = CRIControllerSim(
+        world,
+        host,
+        cri_port,
+        seed=seed,
+        status_rate_hz=status_rate,
+        watchdog_s=watchdog,
+        faults=faults,
+    )
+    sim.start()
+    out.print(
+        f"serving {world.scene.name} with {world.robot.name} as a CRI controller on "
+        f"{host}:{sim.port} (seed {seed}); Ctrl-C stops",
+        markup=False,
+        highlight=False,
+        soft_wrap=True,
+    )
+    reported = 0
+    try:
+        while duration is None or sim.clock_s < duration:
+            time.sleep(0.1)
+            for f, at_s in sim.fired[reported:]:
+                out.print(f"fault {f.kind} at {at_s:.2f} s", markup=False, highlight=False)
+            reported = len(sim.fired)
+            if sim.failure:
+                raise LabError(f"the lab stopped: {sim.failure}")
+    except KeyboardInterrupt:
+        pass
+    finally:
+        sim.close()
+    out.print("stopped", markup=False, highlight=False)
