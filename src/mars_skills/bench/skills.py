@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from mars_skills.errors import MarsError
-from mars_skills.sensing import Sensing
+from mars_skills.sensing import Sensing, perceived_with
 from mars_skills.sim.framebuffer import one_render_thread
 
 REST_S = 0.5
@@ -118,6 +118,7 @@ def run_trial(
             "robot": robot,
             "document": case.document,
             "seed": seed,
+            "perception": session.sensing.as_dict(),
             "success": ok and setup_ok,
             "setup_ok": setup_ok,
             "statuses": [r.status for r in reports],
@@ -179,7 +180,7 @@ def run(
             )
     return {
         "benchmark": "skills",
-        "perception": sensing.as_dict(),
+        "perception": perceived_with([r["perception"] for r in rows], sensing),
         "trials": trials,
         "wall_s": time.perf_counter() - t0,
         # the machine's physics-only real-time factor (calvin, ur10e) before and after: compare

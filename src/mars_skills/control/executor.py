@@ -331,10 +331,19 @@ class Executor:
         events += check_targets(targets, self.p_world_shoulder, z_min, self.limits)
         if events:
             return self._refuse(skill, "refused", "; ".join(e.reason for e in events), events)
-        _, R_now = self.backend.tcp_pose()
-        targets = self.adapter.to_tcp(targets, R_now)
+        p_now, R_now = self.backend.tcp_pose()
+        targets = self.adapter.to_tcp(targets, R_now, self._base_turn(p_now, targets[0][:3, 3]))
         p_grasp = T_grasp[:3, 3] + T_grasp[:3, :3] @ np.asarray(skill.grasp_pose.offset_m)
         return targets, p_grasp, np.asarray(node.centroid_m, float).copy()
+
+    def _base_turn(self, p_from: np.ndarray, p_to: np.ndarray) -> float:
+        """How far (rad, about world z) the bearing from the arm's base turns from `p_from`
+        to `p_to`, in (-pi, pi]."""
+        b = self.backend.T_world_base[:3, 3]
+        turn = math.atan2(p_to[1] - b[1], p_to[0] - b[0]) - math.atan2(
+            p_from[1] - b[1], p_from[0] - b[0]
+        )
+        return (turn + math.pi) % (2 * math.pi) - math.pi
 
     def _deepen(self, T_grasp: np.ndarray, node: Box) -> np.ndarray:
         """Move the grasp point into the object by the gripper's grasp depth."""

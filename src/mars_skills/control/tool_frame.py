@@ -5,8 +5,11 @@ y = the axis fingers close along). Each arm's `robot/tcp` site has its own conve
 (`R_tool_tcp`), and a gripper's symmetry decides which rotations about the approach axis are
 equivalent: a suction cup is symmetric about z, a parallel gripper under a half turn. The
 adapter picks, once per skill, the equivalent rotation nearest the arm's current orientation
-(no needless wrist spin) and applies it to every waypoint, so relative turns (a block's
-rotation) are kept.
+(no needless wrist spin) — for the half turn, nearest the orientation the TCP would have if
+the arm turned only its base towards the first target: by orientation alone a side grasp
+seen from a tool-down start is a tie that a degree of perception error flips into half a
+wrist turn — and applies it to every waypoint, so relative turns (a block's rotation) are
+kept.
 
 It also sets how deep the grasp point lies below the perceived surface: a suction cup seals on
 the surface (0 m); parallel fingers close around the object, so their pad centre goes
@@ -56,16 +59,25 @@ class ToolFrameAdapter:
         R_rel = R_world_tool.T @ R_world_tcp_now @ self.R_tool_tcp.T
         if self.symmetry == "continuous":
             return math.atan2(R_rel[1, 0], R_rel[0, 0])
-        best = max((0.0, math.pi), key=lambda th: float(np.trace(_rz(th).T @ R_rel)))
-        return best
+        gain = float(np.trace(_rz(math.pi).T @ R_rel) - np.trace(R_rel))
+        return math.pi if gain > 0 else 0.0
 
     def to_tcp(
-        self, targets_world_tool: Sequence[np.ndarray], R_world_tcp_now: np.ndarray
+        self,
+        targets_world_tool: Sequence[np.ndarray],
+        R_world_tcp_now: np.ndarray,
+        turn_rad: float = 0.0,
     ) -> list[np.ndarray]:
-        """Map canonical tool-frame targets (4, 4) to TCP-site targets for this arm."""
+        """Map canonical tool-frame targets (4, 4) to TCP-site targets for this arm. A
+        half-turn is chosen nearest the orientation the TCP would have if the arm only turned
+        its base by `turn_rad` (about world z) towards the first target: the posture it keeps;
+        a continuous spin nearest the current orientation."""
         if not targets_world_tool:
             return []
-        theta = self._spin(targets_world_tool[0][:3, :3], R_world_tcp_now)
+        # only a discrete choice can flip on a degree of error; a continuous spin (suction)
+        # moves with it smoothly and stays nearest the current orientation
+        R_ref = _rz(turn_rad) @ R_world_tcp_now if self.symmetry == "half_turn" else R_world_tcp_now
+        theta = self._spin(targets_world_tool[0][:3, :3], R_ref)
         R_fix = _rz(theta) @ self.R_tool_tcp
         out = []
         for T in targets_world_tool:
