@@ -49,13 +49,23 @@ class YawBox:
         c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
         lx = np.array([-hx, hx, hx, -hx])
         ly = np.array([-hy, -hy, hy, hy])
-        return np.c_[c * lx - s * ly + self.center_m[0], s * lx + c * ly + self.center_m[1]]
+        out = np.empty((4, 2))
+        out[:, 0] = c * lx - s * ly + self.center_m[0]
+        out[:, 1] = s * lx + c * ly + self.center_m[1]
+        return out
 
     def corners(self) -> np.ndarray:
-        """(8, 3) world corners."""
+        """(8, 3) world corners (bottom 0-3, top 4-7; read-only: shared between callers)."""
+        return self._corners
+
+    @cached_property
+    def _corners(self) -> np.ndarray:
         fp = self.footprint()
-        z0, z1 = self.bottom_m, self.top_m
-        return np.vstack([np.c_[fp, np.full(4, z0)], np.c_[fp, np.full(4, z1)]])
+        out = np.empty((8, 3))
+        out[:4, :2], out[4:, :2] = fp, fp
+        out[:4, 2], out[4:, 2] = self.bottom_m, self.top_m
+        out.flags.writeable = False
+        return out
 
     def aabb(self) -> np.ndarray:
         """(2, 3) world axis-aligned bounds (min, max)."""
