@@ -16,11 +16,10 @@ from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 from mars_skills.errors import UnknownNameError
+from mars_skills.scene.segmenters import SEGMENTERS, SegmenterName
 
-SegmenterName = Literal["sim", "geometric"]
 GraphSource = Literal["perception", "truth"]
-SEGMENTERS: tuple[str, ...] = ("sim", "geometric")
-GRAPH_SOURCES: tuple[str, ...] = ("perception", "truth")
+GRAPH_SOURCES: tuple[GraphSource, ...] = ("perception", "truth")
 
 
 def noise_names() -> tuple[str, ...]:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
@@ -23,9 +22,9 @@ from mars_skills.observation import Observation
 from mars_skills.robots import RobotSpec
 from mars_skills.scene.graph import SceneGraph
 from mars_skills.scene.perception import Perception
-from mars_skills.scene.segmenters import make_segmenter
+from mars_skills.scene.segmenters import SegmenterName, make_segmenter
 from mars_skills.scene.truth import truth_of_world
-from mars_skills.sensing import Sensing
+from mars_skills.sensing import GraphSource, Sensing
 from mars_skills.sim.noise import SensorNoise
 from mars_skills.sim.render import MODES, WRIST, Cameras, Mode
 from mars_skills.sim.scene_spec import SceneSpec
@@ -35,9 +34,6 @@ from mars_skills.sim.tasks.task import Task
 from mars_skills.sim.world import World
 from mars_skills.skill import Plan, Skill
 from mars_skills.types import VacuumMode
-
-GraphSource = Literal["perception", "truth"]
-SegmenterName = Literal["sim", "geometric"]
 
 
 class SimSession:

@@ -7,13 +7,16 @@ import sys
 from collections.abc import Callable
 from enum import StrEnum
 from functools import wraps
-from typing import Annotated, Any, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
 from rich.markup import escape
 
 from mars_skills.errors import MarsError
+
+if TYPE_CHECKING:
+    from mars_skills.sensing import Sensing
 
 out = Console()
 err = Console(stderr=True)
@@ -104,8 +107,8 @@ def print_json(data: Any) -> None:
     sys.stdout.write(json.dumps(data, indent=2) + "\n")
 
 
-def sensing(segmenter: SegmenterChoice | str, noise: str | None) -> Any:
+def sensing(segmenter: SegmenterChoice | str, noise: str | None) -> Sensing:
     """The `Sensing` record of --segmenter/--noise; one-line MarsError for an unknown name."""
     from mars_skills.sensing import Sensing
 
-    return Sensing(segmenter=str(segmenter), noise=noise)  # type: ignore[arg-type]
+    return Sensing(segmenter=str(segmenter), noise=noise)  # type: ignore[arg-type]  # checked
