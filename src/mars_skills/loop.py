@@ -51,6 +51,8 @@ class LoopConfig:
     max_skills: int = 8
     seed: int = 0
     retrieve_k: int = 5
+    reset: bool = True  # False: each trial starts from the scene as the last one left it
+    # (an LH-MTLC chain's subtasks); a monitor's reset request then ends the trial instead
 
 
 @dataclass
@@ -189,8 +191,9 @@ def run_loop(
     for k in range(config.trials):
         seed = config.seed + k
         wall0 = time.perf_counter()
-        session.reset(seed)
-        start = session.snapshot()  # for the oracle only
+        if config.reset:  # else the caller has set the scene up (a chain resets once)
+            session.reset(seed)
+        session.mark_start()  # for the oracle only
         tr = TrialResult(trial=k, seed=seed, success=None, skills_executed=0)
         history: list[HistoryEntry] = []
         counted: set[str] = set()  # memory records whose outcome this trial has counted
@@ -249,7 +252,7 @@ def run_loop(
             )
             scored: dict[str, Any] = {}
             if monitor is not None and task is not None:  # scoring only: no agent sees it
-                done_now = task.success(start, session.snapshot())
+                done_now = session.task_done(task)
                 result.judgements.append((verdict.task_complete, done_now))
                 scored = {"oracle_task_done": done_now}
             trace.event("verdict", k, step, verdict=verdict, **scored)
@@ -289,6 +292,10 @@ def run_loop(
                 image_after = session.image()
                 trace.event("home", k, step)
             graph, image = after, image_after
+            if verdict.reset and not config.reset:
+                tr.stop_reason = "the monitor asked for a reset; this run allows none"
+                trace.event("reset_refused", k, step, reason=verdict.feedback)
+                break
             if verdict.reset:
                 tr.resets += 1
                 session.reset(seed)
@@ -303,7 +310,7 @@ def run_loop(
             break
         if task is not None:
             session.settle(0.5)
-            tr.success = task.success(start, session.snapshot())
+            tr.success = session.task_done(task)
             trace.event("oracle", k, tr.skills_executed, task=task.name, success=tr.success)
         tr.wall_s = time.perf_counter() - wall0
         result.trials.append(tr)

@@ -12,7 +12,7 @@ positions in m in the world frame, time in s on the arm's own clock.
 from __future__ import annotations
 
 from collections.abc import Hashable, Iterable
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from mars_skills.scene.graph import SceneGraph
     from mars_skills.sensing import Sensing
     from mars_skills.sim.scene_spec import SceneSpec
+    from mars_skills.sim.tasks.task import Task
     from mars_skills.skill import Plan, Skill
 
 
@@ -102,8 +103,9 @@ class Episode(Protocol):
 @runtime_checkable
 class Backend(Episode, Protocol):
     """What the MARS loop drives: an episode with a perceived scene, a picture, skill
-    execution and a way home. `snapshot()` is ground truth for a task oracle's scoring only
-    (a lab serves it on request); no agent, executor or check reads it."""
+    execution and a way home. `mark_start()` / `task_done(task)` are the task oracle's
+    (simulator ground truth in simulation; a lab scores on request): they only score, and no
+    agent, executor or check reads them."""
 
     @property
     def scene(self) -> SceneSpec: ...  # the scene file's declarations
@@ -124,4 +126,6 @@ class Backend(Episode, Protocol):
 
     def settle(self, seconds: float) -> None: ...
 
-    def snapshot(self) -> Any: ...
+    def mark_start(self) -> None: ...  # the scene now is the start task oracles compare with
+
+    def task_done(self, task: Task) -> bool: ...  # task's oracle: the start mark against now

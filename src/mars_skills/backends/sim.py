@@ -89,6 +89,7 @@ class SimSession:
         self.initial_indicators: dict[str, bool] = {}
         self.initial_held: str | None = None
         self._start_of: str | None = None  # the task whose start `initial_*` came from
+        self._start_snapshot: WorldSnapshot | None = None  # `mark_start`'s, for task oracles
 
     @property
     def scene(self) -> SceneSpec:
@@ -182,6 +183,17 @@ class SimSession:
     def snapshot(self) -> WorldSnapshot:
         """Simulator ground truth, for a task oracle's scoring only (no agent sees it)."""
         return self.world.snapshot()
+
+    def mark_start(self) -> None:
+        """Take the scene now as the start that `task_done` compares with (scoring only)."""
+        self._start_snapshot = self.world.snapshot()
+
+    def task_done(self, task: Task) -> bool:
+        """Whether `task` is done now against the last `mark_start` (ground truth, scoring
+        only); MarsError when nothing was marked."""
+        if self._start_snapshot is None:
+            raise MarsError("task_done() needs a start: call mark_start() after reset()")
+        return task.success(self._start_snapshot, self.world.snapshot())
 
     def close(self) -> None:
         """Release the render contexts (also on leaving a `with SimSession(...)` block)."""
