@@ -44,3 +44,9 @@ class FieldProblem(ValueError):
     def __init__(self, field: str, problem: str) -> None:
         self.field, self.problem = field, problem
         super().__init__(f"{field}: {problem}")
+
+
+class LinkLost(MarsError, ConnectionError):
+    """The link to a robot or a camera went down (a lab backend: a socket closed, the
+    controller fell silent or dropped active control). The executor ends the skill with status
+    `link_lost`; the loop ends the trial without a verdict and reconnects at the next reset."""

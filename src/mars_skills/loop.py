@@ -37,6 +37,7 @@ from mars_skills.agents.protocol import (
 )
 from mars_skills.backends.protocol import Backend
 from mars_skills.control.report import step_succeeded
+from mars_skills.errors import LinkLost
 from mars_skills.memory import ObjectDescriptor, SkillMemory
 from mars_skills.memory.record import record_id
 from mars_skills.scene.graph import SceneGraph, diff
@@ -191,126 +192,146 @@ def run_loop(
     for k in range(config.trials):
         seed = config.seed + k
         wall0 = time.perf_counter()
-        if config.reset:  # else the caller has set the scene up (a chain resets once)
-            session.reset(seed)
-        session.mark_start()  # for the oracle only
         tr = TrialResult(trial=k, seed=seed, success=None, skills_executed=0)
+        try:
+            if config.reset:  # else the caller has set the scene up (a chain resets once)
+                session.reset(seed)
+            session.mark_start()  # for the oracle only
+        except LinkLost as e:
+            result.error = tr.stop_reason = f"the link to the robot is down: {e}"
+            trace.event("run_error", k, 0, reason=result.error)
+            tr.wall_s = time.perf_counter() - wall0
+            result.trials.append(tr)
+            break
         history: list[HistoryEntry] = []
         counted: set[str] = set()  # memory records whose outcome this trial has counted
-        graph = first = session.graph()
-        image = session.image()
-        trace.event("trial_start", k, 0, seed=seed, instruction=instruction)
-        for step in range(config.max_skills):
-            if progress is not None:
-                progress(k, step, time.perf_counter() - wall0)
-            retrieved = _retrieve(memory, instruction, graph, robot, config.retrieve_k)
-            ctx = PlannerContext(
-                instruction,
-                graph,
-                image,
-                robot,
-                gripper,
-                retrieved,
-                tuple(history),
-                first_graph=first,
-            )
-            proposal = planner.propose(ctx)
-            trace.event(
-                "proposal",
-                k,
-                step,
-                proposal=proposal,
-                retrieved=[
-                    {"id": r.record_id, "score": r.score, "reason": r.reason} for r in retrieved
-                ],
-            )
-            if isinstance(proposal, Stop):
-                tr.stop_reason = proposal.reason
-                break
-            trace.image(k, step, "before", image)
-            trace.graph(k, step, "before", graph)
-            (report,) = session.run(proposal)[:1]
-            tr.skills_executed += 1
-            trace.event("execution", k, step, report=report.to_dict())
-            after = session.graph()
-            image_after = session.image()
-            trace.image(k, step, "after", image_after)
-            trace.graph(k, step, "after", after)
-            verdict = _judge(
-                monitor,
-                instruction,
-                proposal,
-                report,
-                graph,
-                after,
-                image,
-                image_after,
-                robot,
-                gripper,
-                step,
-                history,
-            )
-            scored: dict[str, Any] = {}
-            if monitor is not None and task is not None:  # scoring only: no agent sees it
-                done_now = session.task_done(task)
-                result.judgements.append((verdict.task_complete, done_now))
-                scored = {"oracle_task_done": done_now}
-            trace.event("verdict", k, step, verdict=verdict, **scored)
-            keep = verdict.refined or proposal
-            if memory is not None and verdict.remember and record_id(keep) in counted:
-                # one trial counts once per skill: the same place proposed again after the
-                # monitor's success is not another success
-                trace.event("memory_skip", k, step, record=record_id(keep))
-            elif memory is not None and verdict.remember:
-                node = after.node(keep.target_object) or graph.node(keep.target_object)
-                desc = ObjectDescriptor.from_node(node) if node is not None else None
-                try:
-                    record, created = memory.add(
-                        keep,
-                        descriptor=desc,
-                        success=verdict.outcome == "success",
-                        embodiment=robot,
-                    )
-                except OSError as e:
-                    result.error = f"writing to the skill memory {memory.root} failed: {e}"
-                    tr.stop_reason = result.error
-                    trace.event("run_error", k, step, reason=result.error)
-                    break
-                counted |= {record.id, record_id(keep)}
-                trace.event("memory_write", k, step, record=record.id, created=created)
-            history.append(
-                HistoryEntry(
-                    proposal, report.status, verdict.outcome, verdict.feedback, verdict.refined
+        try:
+            graph = first = session.graph()
+            image = session.image()
+            trace.event("trial_start", k, 0, seed=seed, instruction=instruction)
+            for step in range(config.max_skills):
+                if progress is not None:
+                    progress(k, step, time.perf_counter() - wall0)
+                retrieved = _retrieve(memory, instruction, graph, robot, config.retrieve_k)
+                ctx = PlannerContext(
+                    instruction,
+                    graph,
+                    image,
+                    robot,
+                    gripper,
+                    retrieved,
+                    tuple(history),
+                    first_graph=first,
                 )
-            )
-            if monitor is not None:
-                tr.judged_done = verdict.task_complete
-            if verdict.outcome == "failure" and not verdict.reset:
-                # start the next attempt from the home posture, not from where this one stopped
-                session.home()
+                proposal = planner.propose(ctx)
+                trace.event(
+                    "proposal",
+                    k,
+                    step,
+                    proposal=proposal,
+                    retrieved=[
+                        {"id": r.record_id, "score": r.score, "reason": r.reason} for r in retrieved
+                    ],
+                )
+                if isinstance(proposal, Stop):
+                    tr.stop_reason = proposal.reason
+                    break
+                trace.image(k, step, "before", image)
+                trace.graph(k, step, "before", graph)
+                (report,) = session.run(proposal)[:1]
+                tr.skills_executed += 1
+                trace.event("execution", k, step, report=report.to_dict())
+                if report.status == "link_lost":  # no verdict, nothing remembered
+                    raise LinkLost(report.reason)
                 after = session.graph()
                 image_after = session.image()
-                trace.event("home", k, step)
-            graph, image = after, image_after
-            if verdict.reset and not config.reset:
-                tr.stop_reason = "the monitor asked for a reset; this run allows none"
-                trace.event("reset_refused", k, step, reason=verdict.feedback)
-                break
-            if verdict.reset:
-                tr.resets += 1
-                session.reset(seed)
-                graph = first = session.graph()
-                image = session.image()
-                trace.event("reset", k, step, reason=verdict.feedback)
-        else:
-            tr.stop_reason = f"skill budget of {config.max_skills} used"
+                trace.image(k, step, "after", image_after)
+                trace.graph(k, step, "after", after)
+                verdict = _judge(
+                    monitor,
+                    instruction,
+                    proposal,
+                    report,
+                    graph,
+                    after,
+                    image,
+                    image_after,
+                    robot,
+                    gripper,
+                    step,
+                    history,
+                )
+                scored: dict[str, Any] = {}
+                if monitor is not None and task is not None:  # scoring only: no agent sees it
+                    done_now = session.task_done(task)
+                    result.judgements.append((verdict.task_complete, done_now))
+                    scored = {"oracle_task_done": done_now}
+                trace.event("verdict", k, step, verdict=verdict, **scored)
+                keep = verdict.refined or proposal
+                if memory is not None and verdict.remember and record_id(keep) in counted:
+                    # one trial counts once per skill: the same place proposed again after the
+                    # monitor's success is not another success
+                    trace.event("memory_skip", k, step, record=record_id(keep))
+                elif memory is not None and verdict.remember:
+                    node = after.node(keep.target_object) or graph.node(keep.target_object)
+                    desc = ObjectDescriptor.from_node(node) if node is not None else None
+                    try:
+                        record, created = memory.add(
+                            keep,
+                            descriptor=desc,
+                            success=verdict.outcome == "success",
+                            embodiment=robot,
+                        )
+                    except OSError as e:
+                        result.error = f"writing to the skill memory {memory.root} failed: {e}"
+                        tr.stop_reason = result.error
+                        trace.event("run_error", k, step, reason=result.error)
+                        break
+                    counted |= {record.id, record_id(keep)}
+                    trace.event("memory_write", k, step, record=record.id, created=created)
+                history.append(
+                    HistoryEntry(
+                        proposal, report.status, verdict.outcome, verdict.feedback, verdict.refined
+                    )
+                )
+                if monitor is not None:
+                    tr.judged_done = verdict.task_complete
+                if verdict.outcome == "failure" and not verdict.reset:
+                    # start the next attempt from the home posture, not from where this one stopped
+                    session.home()
+                    after = session.graph()
+                    image_after = session.image()
+                    trace.event("home", k, step)
+                graph, image = after, image_after
+                if verdict.reset and not config.reset:
+                    tr.stop_reason = "the monitor asked for a reset; this run allows none"
+                    trace.event("reset_refused", k, step, reason=verdict.feedback)
+                    break
+                if verdict.reset:
+                    tr.resets += 1
+                    session.reset(seed)
+                    graph = first = session.graph()
+                    image = session.image()
+                    trace.event("reset", k, step, reason=verdict.feedback)
+            else:
+                tr.stop_reason = f"skill budget of {config.max_skills} used"
+        except LinkLost as e:  # the next reset reconnects (or ends the run)
+            tr.stop_reason = f"link lost: {e}"
+            trace.event("link_lost", k, tr.skills_executed, reason=str(e))
         if result.error is not None:  # the trial did not finish: not scored, and the run ends
             tr.wall_s = time.perf_counter() - wall0
             result.trials.append(tr)
             break
         if task is not None:
-            session.settle(0.5)
-            tr.success = session.task_done(task)
+            try:
+                session.settle(0.5)
+                tr.success = session.task_done(task)
+            except LinkLost as e:  # the lab cannot score: the trial is not scored, the run ends
+                result.error = f"the lab's scoring link is down: {e}"
+                trace.event("run_error", k, tr.skills_executed, reason=result.error)
+                tr.wall_s = time.perf_counter() - wall0
+                result.trials.append(tr)
+                break
             trace.event("oracle", k, tr.skills_executed, task=task.name, success=tr.success)
         tr.wall_s = time.perf_counter() - wall0
         result.trials.append(tr)

@@ -12,6 +12,13 @@ line of UTF-8 ending in `\\n` (a `\\r` before it is ignored; at most 1024 bytes)
 
 - `LIST\\n` — the camera names.
 - `FRAME <camera>\\n` — the next frame of one camera (the name is the rest of the line).
+- `LAB <request>\\n` — the lab extension (optional; `mars lab serve` answers it, a plain
+  camera answers status 5 UNSUPPORTED): episodes and scoring for evaluation, the rest of the
+  line one of `HELLO` (the scene file's declarations, the robot, the seed), `RESET <json>`
+  (`{"seed": int, "task": name or null, "set": {name: value}}`: reset the scene, apply the
+  task's declared start and the overrides), `MARK` (the scene now is the start a task is
+  scored against) and `SCORE <task>` (`{"task": name, "done": bool}`, simulator ground
+  truth). The answer text is JSON; status 4 LAB_ERROR carries a one-line message.
 
 Every reply is a fixed 244-byte header, little-endian, no padding (Python `struct`
 format `<4sHHIIId9d16dQQ`):
@@ -21,7 +28,8 @@ offset   type        field
 =======  ==========  ==========================================================
 0        4 bytes     magic `b"MRGB"`
 4        uint16      version (1)
-6        uint16      status: 0 OK, 1 BAD_REQUEST, 2 UNKNOWN_CAMERA, 3 FEED_ERROR
+6        uint16      status: 0 OK, 1 BAD_REQUEST, 2 UNKNOWN_CAMERA, 3 FEED_ERROR,
+                     4 LAB_ERROR, 5 UNSUPPORTED
 8        uint32      text_len: bytes of UTF-8 text after the header
 12       uint32      width W (0 unless a frame)
 16       uint32      height H (0 unless a frame)
@@ -43,6 +51,7 @@ fields are zeros. Segmentation is not carried (a real camera has none).
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import socket
 import struct
@@ -55,7 +64,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from mars_skills.errors import MarsError, UnknownNameError
+from mars_skills.errors import LinkLost, MarsError, UnknownNameError
 from mars_skills.observation import CameraFrame
 
 if TYPE_CHECKING:
@@ -63,13 +72,13 @@ if TYPE_CHECKING:
 
 MAGIC = b"MRGB"
 VERSION = 1
-OK, BAD_REQUEST, UNKNOWN_CAMERA, FEED_ERROR = 0, 1, 2, 3
+OK, BAD_REQUEST, UNKNOWN_CAMERA, FEED_ERROR, LAB_ERROR, UNSUPPORTED = 0, 1, 2, 3, 4, 5
 HEADER = struct.Struct("<4sHHIIId9d16dQQ")  # 244 bytes
 MAX_LINE = 1024
 MAX_SIDE = 16384  # pixels; a header claiming more is garbage, not a frame
 
 
-class CameraLinkError(MarsError, ConnectionError):
+class CameraLinkError(LinkLost):
     """The camera link failed: no server, lost connection, timeout, or a reply that is not
     this protocol. The message names the address and what to check."""
 
@@ -96,16 +105,29 @@ class SimCameraFeed:
     requests rather than during one (a render reads the world's state as it is).
     """
 
-    def __init__(self, cameras: Cameras) -> None:
+    def __init__(
+        self,
+        cameras: Cameras,
+        names: Iterable[str] | None = None,
+        lock: contextlib.AbstractContextManager[Any] | None = None,
+    ) -> None:
+        """`names`: the cameras served (default: all); `lock`: held during each render (the
+        lab's physics lock, so a frame never sees a half-stepped world)."""
         self.cameras = cameras
+        self._names = list(cameras.names if names is None else names)
+        for n in self._names:
+            if n not in cameras.names:
+                raise UnknownNameError("camera", n, cameras.names)
+        self._lock = lock or contextlib.nullcontext()
         self._gl_thread = ThreadPoolExecutor(1, thread_name_prefix="camera-feed")
 
     @property
     def names(self) -> list[str]:
-        return self.cameras.names
+        return list(self._names)
 
     def _render(self, name: str) -> tuple[CameraFrame, float]:
-        return self.cameras.render(name, ("rgb", "depth")), self.cameras.world.time_s
+        with self._lock:
+            return self.cameras.render(name, ("rgb", "depth")), self.cameras.world.time_s
 
     def frame(self, name: str) -> tuple[CameraFrame, float]:
         return self._gl_thread.submit(self._render, name).result()
@@ -152,15 +174,30 @@ def _frame_reply(frame: CameraFrame, time_s: float) -> list[bytes]:
     return [head, name, np.ascontiguousarray(rgb).tobytes(), depth_le.tobytes()]
 
 
+class LabRequests(Protocol):
+    """The server side of the `LAB` extension: `answer(request)` is the JSON reply text to the
+    rest of a `LAB` line; a MarsError's message goes back as LAB_ERROR."""
+
+    def answer(self, request: str) -> str: ...
+
+
 class CameraServer:
-    """Serves a `FrameFeed` on `host:port` (port 0: any free port; `port` gives the real one).
+    """Serves a `FrameFeed` on `host:port` (port 0: any free port; `port` gives the real one),
+    and the `LAB` extension when `lab` is given.
 
     Each client gets a thread; frames are taken from the feed one at a time (a renderer is not
     thread-safe). `close()` stops accepting, drops every client and joins the threads.
     """
 
-    def __init__(self, source: FrameFeed, host: str = "127.0.0.1", port: int = 0) -> None:
+    def __init__(
+        self,
+        source: FrameFeed,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        lab: LabRequests | None = None,
+    ) -> None:
         self.source = source
+        self.lab = lab
         self._feed_lock = threading.Lock()
         self._conns: set[socket.socket] = set()
         self._threads: list[threading.Thread] = []
@@ -221,9 +258,11 @@ class CameraServer:
             return _text_reply(BAD_REQUEST, "request is not UTF-8"), False
         if words == ["LIST"]:
             return _text_reply(OK, "\n".join(self.source.names)), True
+        if words[0] == "LAB":
+            return self._answer_lab(words[1] if len(words) == 2 else ""), True
         if words[0] != "FRAME" or len(words) != 2:
             return _text_reply(
-                BAD_REQUEST, f"unknown request {line[:80]!r}; valid: LIST, FRAME <camera>"
+                BAD_REQUEST, f"unknown request {line[:80]!r}; valid: LIST, FRAME <camera>, LAB …"
             ), False
         name = words[1]
         try:
@@ -236,6 +275,16 @@ class CameraServer:
             return _text_reply(UNKNOWN_CAMERA, str(e)), True
         except Exception as e:  # the feed's fault, not the link's: tell the client, keep serving
             return _text_reply(FEED_ERROR, f"{type(e).__name__}: {e}"), True
+
+    def _answer_lab(self, request: str) -> list[bytes]:
+        if self.lab is None:
+            return _text_reply(UNSUPPORTED, "this camera server has no lab extension")
+        try:
+            return _text_reply(OK, self.lab.answer(request))
+        except MarsError as e:
+            return _text_reply(LAB_ERROR, str(e))
+        except Exception as e:  # the lab's fault: tell the client, keep serving
+            return _text_reply(LAB_ERROR, f"{type(e).__name__}: {e}")
 
     def close(self) -> None:
         """Stop serving and drop every client (safe to call twice)."""
@@ -357,6 +406,26 @@ class CameraClient:
         """One frame of each of `cameras` (default: all served)."""
         names = self.names if cameras is None else list(cameras)
         return {n: self.frame(n)[0] for n in names}
+
+    def lab(self, request: str) -> dict[str, Any] | None:
+        """The `LAB` extension's JSON answer to `request` (e.g. `"SCORE cup_in_basket"`), or
+        None when the server has none (a plain camera). MarsError with the lab's message when it
+        refuses the request."""
+        if "\n" in request or "\r" in request:
+            raise MarsError(f"a LAB request is one line, got {request!r}")
+        head, text, _, _ = self._request(f"LAB {request}")
+        if head[2] == UNSUPPORTED:
+            return None
+        if head[2] == LAB_ERROR:
+            raise MarsError(f"the lab at {self.host}:{self.port}: {text}")
+        self._check(head[2], text, "")
+        try:
+            answer = json.loads(text)
+        except json.JSONDecodeError:
+            raise self._fail(f"answered LAB {request.split(' ')[0]} with no JSON") from None
+        if not isinstance(answer, dict):
+            raise self._fail(f"answered LAB {request.split(' ')[0]} with no JSON object")
+        return answer
 
     def close(self) -> None:
         with self._lock:

@@ -29,7 +29,7 @@ from mars_skills.sim.noise import SensorNoise
 from mars_skills.sim.render import MODES, WRIST, Cameras, Mode
 from mars_skills.sim.scene_spec import SceneSpec
 from mars_skills.sim.snapshot import WorldSnapshot
-from mars_skills.sim.start_grasp import put_in_gripper
+from mars_skills.sim.start_grasp import apply_start
 from mars_skills.sim.tasks.task import Task
 from mars_skills.sim.world import World
 from mars_skills.skill import Plan, Skill
@@ -122,18 +122,13 @@ class SimSession:
         (e.g. a drawer that starts open), let the scene settle, and put `initial_held` into the
         gripper (MarsError naming the task when the gripper cannot hold it)."""
         self.world.reset(seed)
-        for name, value in self.initial_articulations.items():
-            self.world.set_articulation(name, float(value))
-        for name, on in self.initial_indicators.items():
-            self.world.set_indicator(name, bool(on))
-        if self.initial_articulations or self.initial_indicators:
-            self.world.step(round(0.2 / self.world.timestep_s))
-        if self.initial_held is not None:
-            try:
-                put_in_gripper(self.world, self.initial_held)
-            except MarsError as e:
-                where = f"task {self._start_of!r}: start.held: " if self._start_of else ""
-                raise MarsError(f"{where}{e}") from None
+        apply_start(
+            self.world,
+            self.initial_articulations,
+            self.initial_indicators,
+            self.initial_held,
+            self._start_of,
+        )
         self.perception.reset()
 
     def observe(self, cameras: tuple[str, ...] | None = None, colour: bool = True) -> Observation:

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from mars_skills.cli.common import SceneOpt, SeedOpt, out, user_errors
+from mars_skills.cli.common import NoiseOpt, SceneOpt, SeedOpt, out, sensing, user_errors
 
 lab_app = typer.Typer(
     no_args_is_help=True, help="The lab: the simulated world served as a real robot (CRI)."
@@ -48,13 +48,26 @@ def lab_serve(
     duration: Annotated[
         float | None, typer.Option(min=0.0, help="Stop after this many seconds (default: Ctrl-C).")
     ] = None,
+    camera_port: Annotated[
+        int,
+        typer.Option("--camera-port", min=0, max=65535, help="RGB-D camera link port (0: any)."),
+    ] = 8765,
+    cameras: Annotated[
+        list[str] | None,
+        typer.Option("--camera", help="A camera to serve (repeatable; default: the two views)."),
+    ] = None,
+    noise: NoiseOpt = None,
 ) -> None:
-    """Serve the scene's world in real time as a CRI controller until Ctrl-C."""
+    """Serve the scene's world in real time as a CRI controller, its cameras as RGB-D frames
+    over the camera link (with the lab extension: resets and scoring), until Ctrl-C."""
+    from mars_skills.backends.camera_link import CameraServer, SimCameraFeed
     from mars_skills.lab import CRIControllerSim, LabError, parse_fault
+    from mars_skills.lab.episodes import LabEpisodes
+    from mars_skills.sim.render import WRIST, Cameras
     from mars_skills.sim.world import World
 
     faults = [parse_fault(f) for f in fault or []]
-    world = World(scene, robot=robot)
+    world = World(scene, robot=robot, noise=sensing("sim", noise).noise)
     sim = CRIControllerSim(
         world,
         host,
@@ -64,10 +77,23 @@ def lab_serve(
         watchdog_s=watchdog,
         faults=faults,
     )
+    views = Cameras(world)
+    names = cameras or [c for c in views.names if c != WRIST][:2]
+    feed = SimCameraFeed(views, names, lock=sim.lock)
     sim.start()
+    try:
+        server = CameraServer(feed, host, camera_port, lab=LabEpisodes(sim, world.noise.name))
+    except OSError as e:
+        sim.close()
+        feed.close()
+        raise LabError(
+            f"cannot serve cameras on {host}:{camera_port}: {e.strerror or e}; pick a free port "
+            "with --camera-port"
+        ) from None
     out.print(
         f"serving {world.scene.name} with {world.robot.name} as a CRI controller on "
-        f"{host}:{sim.port} (seed {seed}); Ctrl-C stops",
+        f"{host}:{sim.port} and cameras {', '.join(names)} on {host}:{server.port} "
+        f"(seed {seed}, {world.noise.name} noise); Ctrl-C stops",
         markup=False,
         highlight=False,
         soft_wrap=True,
@@ -84,5 +110,7 @@ def lab_serve(
     except KeyboardInterrupt:
         pass
     finally:
+        server.close()
         sim.close()
+        feed.close()
     out.print("stopped", markup=False, highlight=False)

@@ -50,6 +50,7 @@ from mars_skills.control.targets import (
     resolve_waypoints,
 )
 from mars_skills.control.termination import check_termination
+from mars_skills.errors import LinkLost
 from mars_skills.control.tool_frame import ToolFrameAdapter
 from mars_skills.scene.relation import Relation
 from mars_skills.sim.scene_spec import SceneSpec
@@ -174,10 +175,28 @@ class Executor:
     def run(self, skill: Skill, on_tick: Callable[[], None] | None = None) -> ExecutionReport:
         """Execute `skill`; never raises for what the skill or the scene does wrong.
 
-        `on_tick` is called after every control tick (e.g. to record video frames)."""
-        self._on_tick = on_tick
+        `on_tick` is called after every control tick (e.g. to record video frames). A link that
+        goes down (`LinkLost` from a lab arm or camera) ends the skill with status `link_lost`
+        and a `link_lost` safety event; the controller's own watchdog stops the arm."""
         wall0 = time.perf_counter()
         t0 = self.backend.time_s
+        try:
+            return self._run(skill, on_tick, wall0, t0)
+        except LinkLost as e:
+            event = SafetyEvent("link_lost", str(e), round(time.perf_counter() - wall0, 4))
+            return ExecutionReport(
+                skill=skill.name,
+                status="link_lost",
+                reason=f"the link went down mid-skill: {e}",
+                duration_s=round(time.perf_counter() - wall0, 4),
+                wall_time_s=round(time.perf_counter() - wall0, 4),
+                safety_events=(event,),
+            )
+
+    def _run(
+        self, skill: Skill, on_tick: Callable[[], None] | None, wall0: float, t0: float
+    ) -> ExecutionReport:
+        self._on_tick = on_tick
         if isinstance(skill.controller, OSCController) and not self.backend.torque_mode:
             return self._refuse(
                 skill,

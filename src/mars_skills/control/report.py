@@ -17,6 +17,7 @@ ExecutionStatus = Literal[
     "refused",  # the shield refused the skill before it ran (limits, workspace, unknown target)
     "precondition_failed",  # a precondition did not hold on the scene graph
     "controller_error",  # a solver failed repeatedly; the arm was stopped
+    "link_lost",  # the link to the arm or a camera went down mid-skill (a lab backend)
 ]
 
 

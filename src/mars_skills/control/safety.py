@@ -28,6 +28,7 @@ EventKind = Literal[
     "joint_velocity",
     "contact_force",
     "non_finite",
+    "link_lost",  # the link to the arm or its camera went down; the controller stops the arm
 ]
 
 

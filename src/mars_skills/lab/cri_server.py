@@ -39,7 +39,9 @@ from mars_skills.lab.controller import ArmController, ControllerOptions, Reply
 from mars_skills.lab.errors import LabError
 from mars_skills.lab.faults import Fault, FaultLike, as_faults
 from mars_skills.sim.snapshot import WorldSnapshot
+from mars_skills.sim.start_grasp import apply_start
 from mars_skills.sim.tasks import get_task
+from mars_skills.sim.tasks.task import StartState
 from mars_skills.sim.world import World
 
 DEFAULT_LAB_PORT = 3921
@@ -204,16 +206,29 @@ class CRIControllerSim:
     ) -> None:
         self.close()
 
-    def reset(self, seed: int) -> None:
-        """Reset the world for `seed` (power-on controller state, any motion dropped) and take
-        the start snapshot that `score` compares with. Active control is kept."""
+    def reset(self, seed: int, start: StartState | None = None, task: str | None = None) -> None:
+        """Reset the world for `seed`, put it in `start` (a task's declared start; `task` names
+        it in errors), power-on controller state (any motion dropped), and take the start
+        snapshot that `score` compares with. Active control is kept."""
         with self._lock:
             self._deliver(self.controller.fail_motion("Motion aborted: the lab was reset") or [])
             self.seed = seed
             self.world.reset(seed)
+            if start is not None:
+                apply_start(self.world, start.joints, start.indicators, start.held, task)
             self.controller.reset_state()
             self._start_snapshot = self.world.snapshot()
             self._anchor = None
+
+    def mark(self) -> None:
+        """Take the scene now as the start that `score` compares with."""
+        with self._lock:
+            self._start_snapshot = self.world.snapshot()
+
+    @property
+    def lock(self) -> threading.RLock:
+        """Held around every physics step: hold it to read the world (a camera render)."""
+        return self._lock
 
     # ------------------------------------------------------------------ queries
     def score(self, task_name: str) -> bool:

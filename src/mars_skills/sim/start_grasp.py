@@ -9,6 +9,7 @@ gripper's own sensor (`gripper_state().holding`) must report the object held.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -68,3 +69,26 @@ def put_in_gripper(world: World, name: str) -> None:
             f"cannot start with {name!r} held: put into the gripper of the {world.robot.name}, "
             f"{how}"
         )
+
+
+def apply_start(
+    world: World,
+    joints: Mapping[str, float],
+    indicators: Mapping[str, bool],
+    held: str | None,
+    task: str | None = None,
+) -> None:
+    """Put a freshly reset world in a task's start state: joint values and light states, a
+    settle, then `held` into the gripper. MarsError (naming `task`) when it cannot be held."""
+    for name, value in joints.items():
+        world.set_articulation(name, float(value))
+    for name, on in indicators.items():
+        world.set_indicator(name, bool(on))
+    if joints or indicators:
+        world.step(round(0.2 / world.timestep_s))
+    if held is not None:
+        try:
+            put_in_gripper(world, held)
+        except MarsError as e:
+            where = f"task {task!r}: start.held: " if task else ""
+            raise MarsError(f"{where}{e}") from None
