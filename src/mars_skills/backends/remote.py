@@ -107,41 +107,15 @@ class RemoteBackend:
         cam_at = Address.parse(camera, "tcp", "--camera")
         self._robot = get_robot(robot) if isinstance(robot, str) else robot
         self.camera = CameraClient(cam_at.host, cam_at.port, timeout_s=5.0)
-        hello = self.camera.lab("HELLO")
-        self.has_lab = hello is not None
-        if scene is None:
-            if hello is None:
-                raise MarsError(
-                    f"the camera server at {camera} has no lab extension to tell the scene; "
-                    "give the scene file with --scene"
-                )
-            scene = SceneSpec.model_validate(hello["scene"])
-        if hello is not None and hello.get("robot") != self._robot.name:
-            raise MarsError(
-                f"the lab serves the {hello.get('robot')} arm, not {self._robot.name}; "
-                f"use --robot {hello.get('robot')}"
-            )
-        self._scene = scene
-        noise = hello.get("noise") if hello is not None else None
-        self._sensing = Sensing("geometric", noise, "perception")
-        self.camera_names = tuple(self.camera.names)
-        if not self.camera_names:
-            raise MarsError(f"the camera server at {camera} serves no camera")
+        self.client = CRIClient(self._arm_at.host, self._arm_at.port, alive_rate_hz=50.0)
+        try:
+            self._open(scene, camera, executor)
+        except BaseException:
+            self.close()
+            raise
         self.ask = ask
         self.start_task: str | None = None
         self.overrides: dict[str, float | bool] = {}
-        self.client = CRIClient(self._arm_at.host, self._arm_at.port, alive_rate_hz=50.0)
-        self._take_control()
-        self.arm = CRIArm(self.client, self._robot, _base_pose(scene, self._robot.name))
-        self.executor = Executor(self.arm, self.view, executor, scene)
-        self.perception = Perception(
-            scene,
-            self._robot,
-            self.arm.T_world_base,
-            make_segmenter(
-                "geometric", robot=self._robot, T_world_base=self.arm.T_world_base, scene=scene
-            ),
-        )
         self.link_events: list[str] = []
         """Every link loss and reconnect, with the time (for the trace)."""
 
@@ -246,6 +220,40 @@ class RemoteBackend:
         self.close()
 
     # ------------------------------------------------------------------ the links
+    def _open(self, scene: SceneSpec | None, camera: str, executor: ExecutorConfig | None) -> None:
+        """Ask the lab what it serves, take control of the arm, set up perception."""
+        hello = self.camera.lab("HELLO")
+        self.has_lab = hello is not None
+        if scene is None:
+            if hello is None:
+                raise MarsError(
+                    f"the camera server at {camera} has no lab extension to tell the scene; "
+                    "give the scene file with --scene"
+                )
+            scene = SceneSpec.model_validate(hello["scene"])
+        if hello is not None and hello.get("robot") != self._robot.name:
+            raise MarsError(
+                f"the lab serves the {hello.get('robot')} arm, not {self._robot.name}; "
+                f"use --robot {hello.get('robot')}"
+            )
+        self._scene = scene
+        noise = hello.get("noise") if hello is not None else None
+        self._sensing = Sensing("geometric", noise, "perception")
+        self.camera_names = tuple(self.camera.names)
+        if not self.camera_names:
+            raise MarsError(f"the camera server at {camera} serves no camera")
+        self._take_control()
+        self.arm = CRIArm(self.client, self._robot, _base_pose(scene, self._robot.name))
+        self.executor = Executor(self.arm, self.view, executor, scene)
+        self.perception = Perception(
+            scene,
+            self._robot,
+            self.arm.T_world_base,
+            make_segmenter(
+                "geometric", robot=self._robot, T_world_base=self.arm.T_world_base, scene=scene
+            ),
+        )
+
     def _take_control(self) -> None:
         try:
             self.client.connect()

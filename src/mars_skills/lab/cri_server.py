@@ -37,7 +37,7 @@ from mars_skills.backends.cri.messages import AxisConfig, RunState
 from mars_skills.backends.cri.protocol import Frame, FrameSplitter, MessageCounter, encode_frame
 from mars_skills.lab.controller import ArmController, ControllerOptions, Reply
 from mars_skills.lab.errors import LabError
-from mars_skills.lab.faults import Fault, FaultLike, as_faults
+from mars_skills.lab.faults import Fault, FaultLike, as_faults, parse_fault
 from mars_skills.sim.snapshot import WorldSnapshot
 from mars_skills.sim.start_grasp import apply_start
 from mars_skills.sim.tasks import get_task
@@ -67,6 +67,7 @@ class _Session:
         self.counter = MessageCounter()
         self.splitter = FrameSplitter()
         self.last_rx_s = time.monotonic()
+        self.max_rx_gap_s = 0.0  # the longest silence from this client (keep-alive health)
         self.open = True
 
     def send(self, body: str) -> bool:
@@ -220,6 +221,13 @@ class CRIControllerSim:
             self._start_snapshot = self.world.snapshot()
             self._anchor = None
 
+    def inject(self, kind: str) -> None:
+        """Fire a fault (`link_loss`, `exec_error`, `estop`) at the next physics tick, as
+        `--fault KIND@SECONDS` would at its time (tests, demos)."""
+        fault = parse_fault(f"{kind}@0")  # LabError naming the valid kinds
+        with self._lock:
+            self._pending.append(fault)
+
     def mark(self) -> None:
         """Take the scene now as the start that `score` compares with."""
         with self._lock:
@@ -245,6 +253,12 @@ class CRIControllerSim:
         """Connected clients."""
         with self._lock:
             return len(self._sessions)
+
+    def rx_gaps_s(self) -> dict[str, float]:
+        """Per connected client (`host:port`): the longest time (s) it sent nothing — with a
+        healthy keep-alive, about one ALIVEJOG period; the watchdog fires at `watchdog_s`."""
+        with self._lock:
+            return {s.peer: s.max_rx_gap_s for s in self._sessions.values()}
 
     @property
     def active_peer(self) -> str | None:
@@ -306,7 +320,9 @@ class CRIControllerSim:
                     break
                 if not data:
                     break
-                session.last_rx_s = time.monotonic()
+                now = time.monotonic()
+                session.max_rx_gap_s = max(session.max_rx_gap_s, now - session.last_rx_s)
+                session.last_rx_s = now
                 for frame in session.splitter.feed(data):
                     if not self._handle(session, frame):
                         return
