@@ -449,3 +449,75 @@ def test_unreachable_controller_raises_with_the_fix() -> None:
 def test_too_slow_keepalive_is_refused() -> None:
     with pytest.raises(CRIArgumentError, match="10 Hz"):
         CRIClient("127.0.0.1", 3921, alive_rate_hz=5)
+
+
+# ----- hostile controllers ------------------------------------------------------------------
+
+
+class RawController:
+    """Accepts one client and sends `payload` (bytes), then keeps the socket open for
+    `hold_s` (or closes it at once with `close=True`)."""
+
+    def __init__(self, payload: bytes, *, close: bool = False, hold_s: float = 2.0) -> None:
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.port = self.server.getsockname()[1]
+        self.payload, self.close_after, self.hold_s = payload, close, hold_s
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        conn, _ = self.server.accept()
+        with conn, contextlib.suppress(OSError):
+            conn.sendall(self.payload)
+            if not self.close_after:
+                time.sleep(self.hold_s)
+
+    def stop(self) -> None:
+        self.thread.join(timeout=5.0)
+        self.server.close()
+
+
+def _status_frame(counter: int) -> bytes:
+    q = (0.0, -20.0, 110.0, 0.0, 90.0, 0.0) + (0.0,) * 10
+    status = Status(mode="joint", joints_setpoint_deg=q, joints_actual_deg=q, kinstate=0)
+    return encode_frame(counter, r.encode_status(status))
+
+
+def test_a_burst_of_10000_status_messages_is_parsed_without_loss() -> None:
+    raw = RawController(b"".join(_status_frame(1 + i % 9999) for i in range(10_000)))
+    with CRIClient("127.0.0.1", raw.port, timeout_s=1.0, status_timeout_s=2.0) as c:
+        assert wait_until(lambda: c.stats.messages >= 10_000, timeout_s=20.0)
+        stats = c.stats
+    raw.stop()
+    assert stats.messages == 10_000 and stats.malformed == 0 and stats.skipped_bytes == 0
+
+
+def test_a_1_mb_line_and_wrong_counters_do_not_hang_or_lose_what_follows() -> None:
+    payload = (
+        b"CRISTART 1 STATUS " + b"x" * (1 << 20)  # never ends: a runaway frame
+        + b"CRISTART 0" + _status_frame(1)[len(b"CRISTART 1") :]  # counter 0
+        + _status_frame(77) + _status_frame(77) + _status_frame(5)  # repeated, backwards
+        + b"\x00\xff garbage" + _status_frame(9999)
+    )  # fmt: skip
+    raw = RawController(payload)
+    t0 = time.monotonic()
+    with CRIClient("127.0.0.1", raw.port, timeout_s=1.0, status_timeout_s=2.0) as c:
+        assert wait_until(lambda: c.stats.messages >= 4, timeout_s=5.0)
+        assert c.status is not None and c.link.state == "connected"
+        stats = c.stats
+    raw.stop()
+    assert time.monotonic() - t0 < 5.0
+    assert stats.skipped_bytes > 0  # the runaway line and the garbage, skipped and counted
+
+
+def test_a_socket_closed_mid_message_is_a_lost_link_with_its_reason() -> None:
+    frame = _status_frame(1)
+    raw = RawController(frame + _status_frame(2)[:25], close=True)
+    with CRIClient("127.0.0.1", raw.port, timeout_s=1.0, status_timeout_s=2.0) as c:
+        assert wait_until(lambda: c.link.state == "lost", timeout_s=3.0)
+        assert c.link.reason
+        t0 = time.monotonic()
+        result = c.set_dout(0, True)  # answers at once: no hang on a dead link
+        assert result.status == "link_lost" and time.monotonic() - t0 < 0.5
+        assert c.stats.messages == 1  # the whole frame before the cut was delivered
+    raw.stop()
