@@ -42,6 +42,10 @@ from mars_skills.robots import RobotSpec
 STATUS_LATENCY_S = 0.01
 """How long before its arrival a STATUS reflects the controller's state (ASSUMPTION: loopback
 or a lab LAN; the keep-alive carries a jog value up to one keep-alive period late)."""
+LIMIT_MARGIN_RAD = np.radians(0.3)
+BRAKE_GAIN_PER_S = 10.0
+"""Near a joint limit the commanded speed is at most 10/s × (distance to limit − 0.3°): the
+arm slows to a stop just inside it (the runtime monitor stops at 0.5° beyond)."""
 TRACKING_GAIN_PER_S = 8.0
 """k_p of the set-point tracking (1/s): a 1 mm lag adds 8 mm/s to the feed-forward."""
 
@@ -68,6 +72,8 @@ class CRIArm:
         self.vacuum_dout, self.holding_din = vacuum_dout, holding_din
         self._model = ArmModel.from_pose(robot, self._T_world_base)
         self._qd_max = np.abs(np.asarray(robot.qd_max_rad_s, float))
+        self._q_lo = np.asarray(robot.q_min_rad, float)
+        self._q_hi = np.asarray(robot.q_max_rad, float)
         self._qd_cmd = np.zeros(6)
         self._sent: deque[tuple[float, np.ndarray]] = deque(maxlen=256)  # (monotonic s, qd)
         self._vacuum_on = False
@@ -104,7 +110,11 @@ class CRIArm:
         sample = self.client.status
         assert sample is not None  # _status
         q = np.array(cri_deg_to_q_rad(status.joints_actual_deg[:6]))
-        return q + self._commanded_since(sample.received_s - STATUS_LATENCY_S)
+        predicted = q + self._commanded_since(sample.received_s - STATUS_LATENCY_S)
+        # the controller stops a jog at the joint limits: a prediction never passes them
+        # (a measured position outside them stays visible to the runtime monitor)
+        inside = (q >= self._q_lo) & (q <= self._q_hi)
+        return np.where(inside, np.clip(predicted, self._q_lo, self._q_hi), q)
 
     def joint_velocities(self) -> np.ndarray:
         """The commanded joint velocity (rad/s): STATUS reports none."""
@@ -126,7 +136,12 @@ class CRIArm:
             qd = np.zeros(6)
         else:
             ff = np.zeros(6) if qd_rad_s is None else np.asarray(qd_rad_s, float)
-            qd = ff + TRACKING_GAIN_PER_S * (np.asarray(q_rad, float) - self.joint_positions())
+            q_now = self.joint_positions()
+            qd = ff + TRACKING_GAIN_PER_S * (np.asarray(q_rad, float) - q_now)
+            # brake toward a joint limit so the servo's overshoot stays inside it
+            room_lo = np.maximum(q_now - (self._q_lo + LIMIT_MARGIN_RAD), 0.0)
+            room_hi = np.maximum((self._q_hi - LIMIT_MARGIN_RAD) - q_now, 0.0)
+            qd = np.clip(qd, -BRAKE_GAIN_PER_S * room_lo, BRAKE_GAIN_PER_S * room_hi)
             qd = np.clip(qd, -self._qd_max, self._qd_max)
         self._qd_cmd = qd
         self._sent.append((time.monotonic(), qd.copy()))
