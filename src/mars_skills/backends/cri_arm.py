@@ -42,10 +42,13 @@ from mars_skills.robots import RobotSpec
 STATUS_LATENCY_S = 0.01
 """How long before its arrival a STATUS reflects the controller's state (ASSUMPTION: loopback
 or a lab LAN; the keep-alive carries a jog value up to one keep-alive period late)."""
-LIMIT_MARGIN_RAD = np.radians(0.3)
+FOLLOWING_ERROR_RAD = np.radians(2.0)
+"""Set-point minus actual joint beyond which the arm counts as held back (contact)."""
+LIMIT_MARGIN_RAD = np.radians(1.5)
 BRAKE_GAIN_PER_S = 10.0
-"""Near a joint limit the commanded speed is at most 10/s × (distance to limit − 0.3°): the
-arm slows to a stop just inside it (the runtime monitor stops at 0.5° beyond)."""
+"""Near a joint limit the commanded speed is at most 10/s × (distance to limit − 1.5°): the
+arm slows to a stop 1.5° inside it: the servo overshoots by up to ~1° while the other joints
+move at full speed, and the runtime monitor stops at 0.5° beyond the limit."""
 TRACKING_GAIN_PER_S = 8.0
 """k_p of the set-point tracking (1/s): a 1 mm lag adds 8 mm/s to the feed-forward."""
 
@@ -110,7 +113,12 @@ class CRIArm:
         sample = self.client.status
         assert sample is not None  # _status
         q = np.array(cri_deg_to_q_rad(status.joints_actual_deg[:6]))
-        predicted = q + self._commanded_since(sample.received_s - STATUS_LATENCY_S)
+        q_set = np.array(cri_deg_to_q_rad(status.joints_setpoint_deg[:6]))
+        # the jog integrates into the set-point: predict from it where the servo follows (a
+        # following error beyond FOLLOWING_ERROR_RAD, a blocked arm, shows the actual joints)
+        following = np.abs(q - q_set) <= FOLLOWING_ERROR_RAD
+        base = np.where(following, q_set, q)
+        predicted = base + self._commanded_since(sample.received_s - STATUS_LATENCY_S)
         # the controller stops a jog at the joint limits: a prediction never passes them
         # (a measured position outside them stays visible to the runtime monitor)
         inside = (q >= self._q_lo) & (q <= self._q_hi)
