@@ -5,7 +5,10 @@ Per scene: reset, put the scene in a random pushed/articulated state (seed 0, se
 `Perception.update` `repeats` times on that observation (after warm-up updates, i.e. a pipeline
 streaming at camera rate, with its tracker warm) for each segmenter. The process is pinned to
 one CPU core where the OS allows it. Reports the median and 90th percentile of the total and
-the median of each stage.
+the median of each stage. Repeating one frame lets perception reuse its exact-input memos
+(`scene/memo.py`: fits, boxes, grasps, silhouettes, pair tests), as it does on a still scene
+seen by a noise-free camera; `fresh_frames` times the same updates with the memos off, i.e.
+what a frame whose every point differs from the last costs (depth noise everywhere).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import os
 import platform
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -37,7 +41,18 @@ def pin_one_core() -> int | None:
 
 
 def time_updates(per: Perception, obs: Any, repeats: int) -> dict[str, Any]:
-    """Median/p90 total and per-stage medians (ms) of `repeats` updates on `obs`."""
+    """Median/p90 total and per-stage medians (ms) of `repeats` updates on `obs`, the graph's
+    size, and (`fresh_frames`) the total and stages again with the memos off."""
+    row = _timed(per, obs, repeats)
+    cold = Perception(
+        per.scene, per.robot, per.T_world_base, per.segmenter, replace(per.config, memo=False)
+    )
+    fresh = _timed(cold, obs, repeats)
+    row["fresh_frames"] = {k: fresh[k] for k in ("total_ms_median", "stages_ms_median")}
+    return row
+
+
+def _timed(per: Perception, obs: Any, repeats: int) -> dict[str, Any]:
     for _ in range(WARMUP):
         per.update(obs)
     totals, stages = [], {s: [] for s in STAGES}  # type: ignore[var-annotated]

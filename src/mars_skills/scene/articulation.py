@@ -24,9 +24,11 @@ State predicates (the same functions label the truth graph):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property, lru_cache
 from typing import Literal
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from mars_skills.scene.geometry import (
     GeomShapes,
@@ -73,6 +75,14 @@ class ArticulatedPart:
     axis_world: np.ndarray
     handle: str | None = None
     drives: str | None = None
+
+    @cached_property
+    def joint_axis(self) -> np.ndarray:
+        """(3,) unit joint axis in the part's own frame (read-only)."""
+        axis = np.asarray(self.joint.axis, dtype=float)
+        axis = axis / np.linalg.norm(axis)
+        axis.flags.writeable = False
+        return axis
 
     def T_world_part(self, value: float) -> np.ndarray:
         return self.T_world_rest @ joint_motion(self.joint, value)
@@ -183,19 +193,18 @@ def articulated_parts(scene: SceneSpec, T_world_base: np.ndarray) -> dict[str, A
     return parts
 
 
-def _to_object(part: ArticulatedPart, p_rest: np.ndarray, value: float) -> np.ndarray:
-    """Rest-frame vectors or points (N, 3) into the part frame at `value` (rotation only for
-    vectors of a slide: pass points through `_points_at`)."""
-    return p_rest @ joint_motion(part.joint, value)[:3, :3]
+def _hinge_rotations(part: ArticulatedPart, values: np.ndarray) -> np.ndarray:
+    """(V, 3, 3) rotations of a hinge at each joint value (V,), as `joint_motion` gives
+    them one by one (one vectorized `Rotation` call instead of V)."""
+    axis = part.joint_axis
+    return np.asarray(Rotation.from_rotvec(axis[None] * values[:, None]).as_matrix())
 
 
 def _points_at(part: ArticulatedPart, p_rest: np.ndarray, values: np.ndarray) -> np.ndarray:
     """(V, N, 3) rest-frame points expressed in the part frame at each joint value."""
     if part.joint.type == "slide":
-        axis = np.asarray(part.joint.axis, dtype=float)
-        axis = axis / np.linalg.norm(axis)
-        return p_rest[None] - values[:, None, None] * axis
-    return np.stack([_to_object(part, p_rest, float(v)) for v in values])
+        return p_rest[None] - values[:, None, None] * part.joint_axis
+    return np.stack([p_rest @ R for R in _hinge_rotations(part, values)])
 
 
 def _cost(
@@ -210,15 +219,24 @@ def _cost(
     if v_rest is None:
         d = np.minimum(part.shapes.distance(p_obj), TRUNCATE_M).reshape(len(values), n)
         return np.asarray(d.mean(axis=1))
-    d, normal = part.shapes.surface(p_obj)
+    d, normal = part.shapes.surface(p_obj, within_m=TRUNCATE_M)  # farther: cost 1 cm anyway
     d = np.minimum(d, TRUNCATE_M).reshape(len(values), n)
     normal = normal.reshape(len(values), n, 3)
     if part.joint.type == "slide":
         back = np.einsum("vnk,nk->vn", normal, v_rest) > 0
     else:
-        v_obj = np.stack([_to_object(part, v_rest, float(v)) for v in values])
+        v_obj = np.stack([v_rest @ R for R in _hinge_rotations(part, values)])
         back = np.einsum("vnk,vnk->vn", normal, v_obj) > 0
     return np.asarray(np.where(back, TRUNCATE_M, d).mean(axis=1))
+
+
+@lru_cache(maxsize=64)
+def _offsets(step: float) -> np.ndarray:
+    """`np.linspace(-step, step, 11)`, the refinement grid about a best value (the same few
+    steps every fit; read-only)."""
+    out = np.linspace(-step, step, 11)
+    out.flags.writeable = False
+    return out
 
 
 def estimate_articulation(
@@ -245,11 +263,11 @@ def estimate_articulation(
     grid = np.arange(lo - step_v / 2, hi + step_v, step_v)
     best = float(grid[int(np.argmin(_cost(part, p_rest, v_rest, grid)))])
     for level in range(3):  # refine five-fold thrice: 4, 0.8, 0.16 mm (0.8°, 0.16°, 0.03°)
-        grid = best + np.linspace(-step_v, step_v, 11)
+        grid = best + _offsets(step_v)
         rays = v_rest if level == 0 else None  # the basin is chosen; plain distance is enough
         best = float(grid[int(np.argmin(_cost(part, p_rest, rays, grid)))])
         step_v /= 5
-    value = float(np.clip(best, lo, hi))
+    value = min(max(best, lo), hi)
     p_obj = _points_at(part, p_rest, np.array([value]))[0]
     residual = float(np.median(part.shapes.distance(p_obj)))
     return part.state(value, residual, len(points_m))

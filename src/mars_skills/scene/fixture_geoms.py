@@ -143,9 +143,9 @@ class FixtureGeoms:
 
     def margins(self, k: int, p_world_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """((N,) in the core, (N,) in the band) of box `k` for points (N, 3)."""
-        if self.moving[k]:
-            return self.inside(k, p_world_m, CORE_M), self.inside(k, p_world_m, BAND_M)
         q = (p_world_m - self.t_world_geom[k]) @ self.R_world_geom[k]
+        if self.moving[k]:
+            return self._inside_q(k, q, CORE_M), self._inside_q(k, q, BAND_M)
         o = np.abs(q) - self.half_m[k]
         r = self.radius_m[k]
         if r > 0:
@@ -157,7 +157,12 @@ class FixtureGeoms:
     def inside(self, k: int, p_world_m: np.ndarray, margin_m: float) -> np.ndarray:
         """(N,) bool: points (N, 3) inside box `k` grown by `margin_m`, at some joint value
         of its travel for a swept box."""
-        q = (p_world_m - self.t_world_geom[k]) @ self.R_world_geom[k]
+        return self._inside_q(
+            k, (p_world_m - self.t_world_geom[k]) @ self.R_world_geom[k], margin_m
+        )
+
+    def _inside_q(self, k: int, q: np.ndarray, margin_m: float) -> np.ndarray:
+        """`inside` of points already in box `k`'s frame, q (N, 3)."""
         h = self.half_m[k] + margin_m
         a, (v_lo, v_hi) = self.axis_geom[k], self.travel[k]
         r = self.radius_m[k]
@@ -213,8 +218,10 @@ def label_points(geoms: FixtureGeoms, p_world_m: np.ndarray, rgb: np.ndarray) ->
     pending: list[tuple[int, np.ndarray, np.ndarray]] = []
     moving = geoms.moving
     # moving boxes last so that they overwrite static ones in the core
+    starts = np.searchsorted(xs, geoms.lo_m[:, 0]).tolist()  # all boxes in one call
+    ends = np.searchsorted(xs, geoms.hi_m[:, 0]).tolist()
     for k in sorted(range(len(geoms.owner)), key=lambda k: bool(moving[k])):
-        i0, i1 = (int(i) for i in np.searchsorted(xs, [geoms.lo_m[k, 0], geoms.hi_m[k, 0]]))
+        i0, i1 = starts[k], ends[k]
         pc = ps[i0:i1]
         lo, hi = geoms.lo_m[k], geoms.hi_m[k]
         sel = (pc[:, 1] >= lo[1]) & (pc[:, 1] <= hi[1]) & (pc[:, 2] >= lo[2]) & (pc[:, 2] <= hi[2])

@@ -91,13 +91,24 @@ class GeomShapes:
         surface (exact for boxes, spheres and cylinders)."""
         return np.asarray(self._per_geom(p_object_m)[0].min(axis=1))
 
-    def surface(self, p_object_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def surface(
+        self, p_object_m: np.ndarray, within_m: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """((N,) unsigned distance, (N, 3) outward unit normal of the nearest surface), both
-        in the object frame, for points (N, 3) in the object frame."""
+        in the object frame, for points (N, 3) in the object frame. With `within_m`, normals
+        are computed only for points nearer than that; the others get a zero normal (a
+        caller that truncates distances there does not need them)."""
         dist, q = self._per_geom(p_object_m)
         rows = np.arange(len(p_object_m))
         best = dist.argmin(axis=1)
-        return dist[rows, best], self._normals(q[rows, best], best)
+        d = dist[rows, best]
+        if within_m is None:
+            return d, self._normals(q[rows, best], best)
+        near = np.flatnonzero(d < within_m)
+        normal = np.zeros((len(d), 3))
+        if len(near):
+            normal[near] = self._normals(q[near, best[near]], best[near])
+        return d, normal
 
     def _per_geom(self, p_object_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """((N, G) unsigned distance to each geom, (N, G, 3) points in each geom's frame)."""
@@ -105,8 +116,9 @@ class GeomShapes:
         Rcat, bcat = self._stacked
         q = (p_object_m @ Rcat - bcat).reshape(n_pts, G, 3)
         dist = np.empty((n_pts, G))
+        whole = len(self._by_kind) == 1  # one kind of geom: no need to gather its columns
         for kind, sel in self._by_kind:
-            qs = q[:, sel]
+            qs = q if whole else q[:, sel]
             x, y, z = np.abs(qs[..., 0]), np.abs(qs[..., 1]), np.abs(qs[..., 2])
             if kind == 0:  # box: reductions over the size-3 axis are slow, so by component
                 h = self.half_m[sel]
@@ -122,7 +134,10 @@ class GeomShapes:
                 sd = np.minimum(np.maximum(dr, dz), 0.0) + np.hypot(
                     np.maximum(dr, 0.0), np.maximum(dz, 0.0)
                 )
-            dist[:, sel] = np.abs(sd)
+            if whole:
+                dist = np.abs(sd)
+            else:
+                dist[:, sel] = np.abs(sd)
         return dist, q
 
     def _normals(self, q: np.ndarray, geom: np.ndarray) -> np.ndarray:
@@ -130,21 +145,21 @@ class GeomShapes:
         rows = np.arange(len(q))
         sign = np.where(q >= 0, 1.0, -1.0)
         k = (np.abs(q) - self.half_m[geom]).argmax(axis=1)
+        if len(self._by_kind) == 1 and self._by_kind[0][0] == 0:
+            # R (±e_k) is ±(column k of R), the matrix product's numbers without its cost
+            return np.asarray(self.T_object_geom[geom, :3, k] * sign[rows, k][:, None])
         n_box = np.zeros_like(q)
         n_box[rows, k] = sign[rows, k]
-        if len(self._by_kind) == 1 and self._by_kind[0][0] == 0:
-            n_local = n_box
-        else:
-            n_sph = q / np.maximum(np.sqrt((q * q).sum(axis=1)), 1e-12)[:, None]
-            rho = np.maximum(np.hypot(q[:, 0], q[:, 1]), 1e-12)
-            radial = (rho - self.radius_m[geom]) > (np.abs(q[:, 2]) - self.half_h_m[geom])
-            n_cyl = np.where(
-                radial[:, None],
-                np.c_[q[:, 0] / rho, q[:, 1] / rho, np.zeros(len(q))],
-                np.c_[np.zeros((len(q), 2)), sign[:, 2]],
-            )
-            kind = self.shape[geom][:, None]
-            n_local = np.where(kind == 0, n_box, np.where(kind == 1, n_sph, n_cyl))
+        n_sph = q / np.maximum(np.sqrt((q * q).sum(axis=1)), 1e-12)[:, None]
+        rho = np.maximum(np.hypot(q[:, 0], q[:, 1]), 1e-12)
+        radial = (rho - self.radius_m[geom]) > (np.abs(q[:, 2]) - self.half_h_m[geom])
+        n_cyl = np.where(
+            radial[:, None],
+            np.c_[q[:, 0] / rho, q[:, 1] / rho, np.zeros(len(q))],
+            np.c_[np.zeros((len(q), 2)), sign[:, 2]],
+        )
+        kind = self.shape[geom][:, None]
+        n_local = np.where(kind == 0, n_box, np.where(kind == 1, n_sph, n_cyl))
         return np.einsum("nij,nj->ni", self.T_object_geom[geom, :3, :3], n_local)
 
 

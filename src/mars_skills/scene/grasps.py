@@ -15,6 +15,7 @@ margin = clip((reach - distance) / (0.3 reach), 0, 1) and clearance = clip(clear
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,28 +68,55 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def quat_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
     """Unit quaternion (w, x, y, z), w ≥ 0, of a rotation matrix (3, 3)."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    return _quat(np.asarray(R, dtype=float).tolist())
+
+
+def _quat(R: list[list[float]]) -> tuple[float, float, float, float]:
+    """`quat_from_matrix` of a rotation as nested lists (plain floats: 3×3 is too small for
+    numpy's per-call cost; the same IEEE operations, so the same result)."""
+    tr = R[0][0] + R[1][1] + R[2][2]
     if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = (0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s)
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = ((R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s)
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = ((R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s)
+        s = 2.0 * math.sqrt(tr + 1.0)
+        q = (0.25 * s, (R[2][1] - R[1][2]) / s, (R[0][2] - R[2][0]) / s, (R[1][0] - R[0][1]) / s)
+    elif R[0][0] > R[1][1] and R[0][0] > R[2][2]:
+        s = 2.0 * math.sqrt(1.0 + R[0][0] - R[1][1] - R[2][2])
+        q = ((R[2][1] - R[1][2]) / s, 0.25 * s, (R[0][1] + R[1][0]) / s, (R[0][2] + R[2][0]) / s)
+    elif R[1][1] > R[2][2]:
+        s = 2.0 * math.sqrt(1.0 + R[1][1] - R[0][0] - R[2][2])
+        q = ((R[0][2] - R[2][0]) / s, (R[0][1] + R[1][0]) / s, 0.25 * s, (R[1][2] + R[2][1]) / s)
     else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = ((R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s)
+        s = 2.0 * math.sqrt(1.0 + R[2][2] - R[0][0] - R[1][1])
+        q = ((R[1][0] - R[0][1]) / s, (R[0][2] + R[2][0]) / s, (R[1][2] + R[2][1]) / s, 0.25 * s)
     sign = -1.0 if q[0] < 0 else 1.0
     return (float(sign * q[0]), float(sign * q[1]), float(sign * q[2]), float(sign * q[3]))
 
 
+def _unit(x: float) -> float:
+    """x clipped to [0, 1] (as `np.clip`, without its per-call cost)."""
+    return min(max(x, 0.0), 1.0)
+
+
+def _norm(v: np.ndarray) -> float:
+    """Euclidean length of a vector (3,), as `np.linalg.norm` computes it."""
+    return math.sqrt(float(v @ v))
+
+
 def _frame(approach: np.ndarray, finger: np.ndarray) -> tuple[float, float, float, float]:
-    z = approach / np.sqrt(approach @ approach)
-    y = finger - (finger @ z) * z
-    y = y / np.sqrt(y @ y)
-    return quat_from_matrix(np.column_stack([_cross(y, z), y, z]))
+    """The TCP orientation: z along `approach`, y along `finger` made orthogonal to it (3,)
+    each. In plain floats, the operations numpy would do on these 3-vectors in its order."""
+    a, f = approach.tolist(), finger.tolist()
+    n = math.sqrt(_dot(a, a))
+    z = [a[0] / n, a[1] / n, a[2] / n]
+    fz = _dot(f, z)
+    y = [f[0] - fz * z[0], f[1] - fz * z[1], f[2] - fz * z[2]]
+    m = math.sqrt(_dot(y, y))
+    y = [y[0] / m, y[1] / m, y[2] / m]
+    x = [y[1] * z[2] - y[2] * z[1], y[2] * z[0] - y[0] * z[2], y[0] * z[1] - y[1] * z[0]]
+    return _quat([[x[i], y[i], z[i]] for i in range(3)])
+
+
+def _dot(a: list[float], b: list[float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def _clearances(grasps: list[tuple[np.ndarray, np.ndarray]], obstacles: np.ndarray) -> list[float]:
@@ -113,10 +141,24 @@ def _faces(box: YawBox, emb: Embodiment) -> list[tuple[GraspName, np.ndarray, np
         ("left", emb.left_world),
         ("right", -emb.left_world),
     ):
-        k = int(np.argmax([n @ want for n in normals]))
+        a, b = float(R[:, 0] @ want), float(R[:, 1] @ want)  # -n · want is exactly -(n · want)
+        k = int(np.argmax([a, -a, b, -b]))
         p = box.center_m + normals[k] * half[k]
         out.append((name, p, -normals[k], float(box.extents_m[2])))
     return out  # type: ignore[return-value]
+
+
+def relevant_obstacles(box: YawBox, obstacles: np.ndarray) -> np.ndarray:
+    """The obstacles (P, 2, 3) that can bound a clearance of `box`'s grasps: those nearer
+    than the clearance cap to the box's bounds grown by the corridor's length (1 cm to
+    spare). Every approach path lies in those grown bounds, so an obstacle farther off is at
+    least the cap from it: dropping it leaves every clearance (capped) exactly as it was."""
+    if len(obstacles) == 0:
+        return obstacles
+    lo, hi = box.aabb()
+    gap = np.maximum(obstacles[:, 0] - hi, 0.0) + np.maximum(lo - obstacles[:, 1], 0.0)
+    reach = CLEARANCE_CAP_M + float(CORRIDOR_M.max()) + 0.01
+    return obstacles[np.sqrt((gap * gap).sum(axis=1)) < reach]
 
 
 def grasp_candidates(
@@ -151,16 +193,14 @@ def grasp_candidates(
         elif width > PARALLEL_OPENING_M - FINGER_MARGIN_M:
             reason = f"{100 * width:.1f} cm is wider than the gripper opens"
         pre = p - PREGRASP_M * approach
-        dist = max(
-            np.linalg.norm(p - emb.p_world_shoulder_m), np.linalg.norm(pre - emb.p_world_shoulder_m)
-        )
+        dist = max(_norm(p - emb.p_world_shoulder_m), _norm(pre - emb.p_world_shoulder_m))
         reachable = bool(dist <= emb.reach_m)
         if not reachable and not reason:
             reason = f"{dist:.2f} m from the shoulder, reach {emb.reach_m:.2f} m"
         score = 0.0
         if not reason:
-            margin = float(np.clip((emb.reach_m - dist) / (0.3 * emb.reach_m), 0.0, 1.0))
-            score = 0.5 * margin + 0.5 * float(np.clip(clearance / CLEARANCE_GOOD_M, 0.0, 1.0))
+            margin = _unit(float((emb.reach_m - dist) / (0.3 * emb.reach_m)))
+            score = 0.5 * margin + 0.5 * _unit(clearance / CLEARANCE_GOOD_M)
         out.append(
             GraspCandidate(
                 name=name,

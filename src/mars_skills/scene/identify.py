@@ -81,7 +81,8 @@ class Cluster:
     ) -> Cluster:
         """From point indices (M,) into world points p (N, 3) and their hsv (N,) each."""
         pts = p[members]
-        ext = np.sort(np.quantile(pts, 0.98, axis=0) - np.quantile(pts, 0.02, axis=0))[::-1]
+        lo, hi = np.quantile(pts, [0.02, 0.98], axis=0)
+        ext = np.sort(hi - lo)[::-1]
         chroma = (s[members] >= ACHROMATIC_S) & (v[members] >= DARK_V)
         hue = None
         if chroma.any():

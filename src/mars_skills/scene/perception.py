@@ -15,6 +15,10 @@ Stages (`timings_ms` holds the last update's time per stage):
 - tracking: stable ids; an object unseen for up to `max_hidden_s` stays, hidden;
 - relations: `relations.infer_relations` plus the state predicates;
 - grasps: ranked candidates per object for this robot.
+A jointed part's fit, a free object's box and an object's grasps are remembered with their
+exact inputs, a box's silhouette by the exact box and camera, a pair's spatial tests by the
+two nodes' exact geometry (`memo.py`): where an update's inputs are the same numbers as the
+last one's, it reuses them — the same graph, without the work (`PerceptionConfig.memo`).
 Bad input never raises: no frames, no valid depth or nothing segmented give an empty graph whose
 `reason` says so (the tracker is left as it was).
 """
@@ -22,6 +26,7 @@ Bad input never raises: no frames, no valid depth or nothing segmented give an e
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,9 +34,10 @@ import numpy as np
 from mars_skills.observation import CameraFrame, Observation
 from mars_skills.robots import RobotSpec
 from mars_skills.scene.articulation import estimate_articulation, estimate_light
-from mars_skills.scene.boxes import fit_model_box, fit_yaw_box, robust_top
+from mars_skills.scene.boxes import YawBox, fit_model_box, fit_yaw_box, robust_top
 from mars_skills.scene.graph import (
     ArticulationState,
+    GraspCandidate,
     LightState,
     NodeSource,
     ObjectNode,
@@ -40,14 +46,20 @@ from mars_skills.scene.graph import (
     UnseenObject,
     sort_relations,
 )
-from mars_skills.scene.grasps import Embodiment, grasp_candidates
+from mars_skills.scene.grasps import Embodiment, grasp_candidates, relevant_obstacles
 from mars_skills.scene.lifting import LiftedPoints, group_by_key, inlier_mask, lift_segments
+from mars_skills.scene.memo import LastValues, RecentValues, input_key
 from mars_skills.scene.relation import Relation
 from mars_skills.scene.relations import NodeShape, infer_relations
 from mars_skills.scene.scene_map import MapObject, SceneMap, base_pose, caption_words
 from mars_skills.scene.segmenters import Segmentation, Segmenter, SegmentInfo, SimSegmenter
 from mars_skills.scene.tracking import Detection, Tracker
-from mars_skills.scene.visibility import top_is_open, view_direction_xy, visible_fraction
+from mars_skills.scene.visibility import (
+    silhouettes_px,
+    top_is_open,
+    view_direction_xy,
+    visible_fractions,
+)
 from mars_skills.sim.scene_spec import SceneSpec
 
 OBSERVED_TRIM = 3  # boxes fitted to bare points ignore 3 extreme points a side (depth noise)
@@ -60,12 +72,18 @@ STAGES = ("segment", "lift", "boxes", "articulation", "tracking", "relations", "
 class PerceptionConfig:
     """min_points: fewer (valid) pixels than this and an object counts as not seen;
     max_hidden_s: how long an unseen object stays in the graph; object_models: pose the
-    scene file's shape of a named free object on its points instead of fitting a bare box."""
+    scene file's shape of a named free object on its points instead of fitting a bare box;
+    memo: reuse fits, boxes, grasps, silhouettes and pair tests while their inputs stay the
+    same to the bit (`memo.py`; the graph is the same either way, only faster on a still scene)."""
 
     min_points: int = 15
     max_hidden_s: float = 2.0
     object_models: bool = True
     grasps: bool = True
+    memo: bool = True
+
+
+_Fit = tuple[NodeShape, NodeSource, str, str, bool]  # a free object's fit (`_movable_fit`)
 
 
 @dataclass
@@ -106,6 +124,12 @@ class Perception:
         self.embodiment = Embodiment.of(robot, self.T_world_base)
         self.tracker = Tracker(self.config.max_hidden_s)
         self._shapes: dict[str, NodeShape] = {}
+        # exact-input memos (memo.py): a part's fit, an object's box and grasps, while unchanged
+        self._fits: LastValues[ArticulationState | None] = LastValues()
+        self._grasps: LastValues[tuple[GraspCandidate, ...]] = LastValues()
+        self._boxes: LastValues[_Fit] = LastValues()
+        self._areas: RecentValues[float] = RecentValues()  # silhouettes by box and camera
+        self._pairs: RecentValues[tuple[bool, float | None] | bool] = RecentValues()
         self.timings_ms: dict[str, float] = {}
         self._now = self.map  # this update's map: posed where the segmenter found fixtures
 
@@ -113,6 +137,11 @@ class Perception:
         """Forget all tracks (a new episode); resets the segmenter too where it has state."""
         self.tracker.reset()
         self._shapes.clear()
+        self._fits.clear()
+        self._grasps.clear()
+        self._boxes.clear()
+        self._areas.clear()
+        self._pairs.clear()
         reset = getattr(self.segmenter, "reset", None)
         if callable(reset):
             reset()
@@ -121,6 +150,14 @@ class Perception:
     def update(self, obs: Observation) -> SceneGraph:
         """The scene graph of `obs` (see the module docstring for the stages)."""
         clock = _Clock()
+        if not self.config.memo:
+            self._fits.clear()
+            self._grasps.clear()
+            self._boxes.clear()
+            self._areas.clear()
+            self._pairs.clear()
+        self._areas.advance()
+        self._pairs.advance()
         robot = RobotSummary.of(self.robot.name, obs.proprio, self.T_world_base)
         reason = _input_problem(obs)
         if reason:
@@ -137,7 +174,9 @@ class Perception:
             obs.time_s,
             [Detection(s.name, s.label, s.shape.box.center_m) for s in seen],
         )
-        nodes = [self._node(s, i, obs, cams) for s, i in zip(seen, ids, strict=True)]
+        boxes = [s.shape.box for s in seen]
+        vis = visible_fractions(boxes, cams, [s.per_camera for s in seen], self._silhouettes)
+        nodes = [self._node(*row, obs) for row in zip(seen, ids, vis, strict=True)]
         for node, s in zip(nodes, seen, strict=True):
             self._shapes[node.id] = NodeShape(
                 node.id, s.shape.box, s.shape.parts, s.shape.single, s.shape.subject
@@ -148,7 +187,7 @@ class Perception:
         }
         clock.lap("tracking")
         shapes = [self._shapes[n.id] for n in nodes + hidden]
-        relations = infer_relations(shapes, robot)
+        relations = infer_relations(shapes, robot, self._pairs)
         for n in nodes + hidden:
             if n.articulation is not None:
                 relations.update(Relation(subject=n.id, predicate=p) for p in n.articulation.labels)
@@ -171,6 +210,18 @@ class Perception:
         clock.lap("graph")
         self.timings_ms = clock.laps
         return graph
+
+    def _silhouettes(self, boxes: Sequence[YawBox], frame: CameraFrame) -> np.ndarray:
+        """`silhouettes_px`, remembered by the exact box and camera: a fixture's box from the
+        map and a still camera give the same area every update."""
+        h, w = frame.depth_m.shape[:2]
+        cam = input_key((frame.T_world_camera, frame.K, h, w))
+        keys = [input_key((b.center_m, b.extents_m, b.yaw_rad)) + cam for b in boxes]
+
+        def compute(rows: list[int]) -> list[float]:
+            return silhouettes_px([boxes[i] for i in rows], frame).tolist()
+
+        return np.array(self._areas.get_many(keys, compute))
 
     def _unseen(self, ids: set[str]) -> tuple[UnseenObject, ...]:
         """The scene file's free objects that are not among `ids` (never seen, or lost).
@@ -273,6 +324,40 @@ class Perception:
     ) -> _Seen:
         """A free object (its known shape posed on its points) or an anonymous cluster;
         `noise_m` the depth scatter the segmenter measured (σ, m)."""
+        inputs = (pts, view_xy, noise_m, info.label, info.support, mo.name if mo else "")
+        fit = self._boxes.get(
+            info.object_name or info.label,
+            inputs,
+            self._movable_fit,
+            info,
+            mo,
+            pts,
+            view_xy,
+            noise_m,
+        )
+        shape, source, label, caption, top_open = fit
+        return _Seen(
+            info.object_name,
+            label,
+            caption,
+            shape,
+            source,
+            n,
+            per_cam,
+            top_open=top_open,
+            support=info.support,
+        )
+
+    def _movable_fit(
+        self,
+        info: SegmentInfo,
+        mo: MapObject | None,
+        pts: np.ndarray,
+        view_xy: np.ndarray,
+        noise_m: float,
+    ) -> _Fit:
+        """(shape, source, label, caption, top open) of `_movable`: all it derives from the
+        points."""
         if mo is not None:  # named objects: drop stray pixels; clusters are clean already
             pts = pts[inlier_mask(pts)]
         box = None
@@ -290,17 +375,7 @@ class Perception:
             label, caption = mo.label, mo.caption(box.extents_m)
         else:
             label, caption = info.label, caption_words(info.label, "", box.extents_m)
-        return _Seen(
-            info.object_name,
-            label,
-            caption,
-            shape,
-            source,
-            n,
-            per_cam,
-            top_open=top_is_open(pts, box),
-            support=info.support,
-        )
+        return shape, source, label, caption, top_is_open(pts, box)
 
     def _fixture(
         self,
@@ -316,13 +391,21 @@ class Perception:
         the cameras with colour images, `colour` (n_cameras,) bool; none without any)."""
         box, parts = mo.rest_box, mo.rest_parts
         state = light = None
-        if mo.articulation is not None and idx is not None:
-            pts = lifted.p_world_m[idx]
-            state = estimate_articulation(mo.articulation, pts, cam_pos[lifted.camera[idx]])
-            if state is not None and mo.articulation.joint.type == "slide":
-                box, parts = mo.geometry_slid(mo.articulation.axis_world * state.value)
+        art = mo.articulation
+        if art is not None and idx is not None:
+            pts, cam = lifted.p_world_m[idx], cam_pos[lifted.camera[idx]]
+            state = self._fits.get(
+                mo.name,
+                (art.T_world_rest, pts, cam),
+                estimate_articulation,
+                art,
+                pts,
+                cam,
+            )
+            if state is not None and art.joint.type == "slide":
+                box, parts = mo.geometry_slid(art.axis_world * state.value)
             elif state is not None:
-                box, parts = mo.geometry_at(mo.articulation.T_world_part(state.value))
+                box, parts = mo.geometry_at(art.T_world_part(state.value))
         if mo.light is not None and idx is not None:
             lit = idx[colour[lifted.camera[idx]]]
             light = estimate_light(mo.light, lifted.rgb[lit]) if len(lit) else None
@@ -339,9 +422,7 @@ class Perception:
             light=light,
         )
 
-    def _node(
-        self, s: _Seen, node_id: str, obs: Observation, cams: list[CameraFrame]
-    ) -> ObjectNode:
+    def _node(self, s: _Seen, node_id: str, visible: float, obs: Observation) -> ObjectNode:
         b = s.shape.box
         mo = self.map.objects.get(s.name or "")
         return ObjectNode(
@@ -352,7 +433,7 @@ class Perception:
             extents_m=_vec(b.extents_m),
             yaw_rad=b.yaw_rad,
             point_count=s.count,
-            visible_fraction=visible_fraction(b, cams, s.per_camera),
+            visible_fraction=visible,
             last_seen_s=obs.time_s,
             source=s.source,
             aliases=mo.aliases if mo is not None else (),
@@ -374,9 +455,19 @@ class Perception:
             if (mo is not None and mo.light is not None) or s.support:  # lamps, tables
                 out.append(node)
                 continue
-            obstacles = all_parts[owner != index[node.id]]
-            grasps = grasp_candidates(s.shape.box, obstacles, self.embodiment, s.top_open)
+            obstacles = relevant_obstacles(s.shape.box, all_parts[owner != index[node.id]])
+            b = s.shape.box
+            grasps = self._grasps.get(
+                node.id,
+                (b.center_m, b.extents_m, b.yaw_rad, obstacles, s.top_open),
+                grasp_candidates,
+                b,
+                obstacles,
+                self.embodiment,
+                s.top_open,
+            )
             out.append(node.model_copy(update={"grasps": grasps}) if grasps else node)
+        self._grasps.keep({n.id for n in nodes})
         return out
 
 

@@ -37,6 +37,7 @@ from mars_skills.scene.boxes import (
     polygon_area,
 )
 from mars_skills.scene.graph import RobotSummary
+from mars_skills.scene.memo import RecentValues, input_key
 from mars_skills.scene.relation import ROBOT_NODE, Relation
 
 SUPPORT_GAP_M = 0.02
@@ -165,35 +166,117 @@ def gripped_node(shapes: Sequence[NodeShape], robot: RobotSummary | None) -> str
     return shapes[i].id if d[i] <= GRIP_M else None
 
 
-def infer_relations(shapes: Sequence[NodeShape], robot: RobotSummary | None) -> set[Relation]:
-    """All binary relations among `shapes` (plus gripping); see the module docstring."""
+def _candidates(shapes: Sequence[NodeShape]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(N, N) bool each, [a, b]: the cheap first tests of `is_inside` (A's centre within B's
+    bounds grown by the margin), `_support_top` (some part of B with its top near A's bottom
+    and its footprint overlapping A's bounds) and `_next_to` (bounds close enough), for all
+    pairs at once; a pair failing one cannot hold that relation, so only the others get the
+    full (per-pair) test."""
+    aabb = np.array([s.box.aabb() for s in shapes]).reshape(-1, 2, 3)
+    lo, hi = aabb[:, 0], aabb[:, 1]
+    c = np.array([s.box.center_m for s in shapes]).reshape(-1, 3)
+    inside = ~(
+        np.any(c[:, None] < lo[None] - INSIDE_MARGIN_M, axis=2)
+        | np.any(c[:, None] > hi[None] + INSIDE_MARGIN_M, axis=2)
+    )
+    parts = np.concatenate([s.parts for s in shapes]).reshape(-1, 2, 3)
+    owner = np.concatenate([np.full(len(s.parts), i) for i, s in enumerate(shapes)])
+    bottom = np.array([s.box.bottom_m for s in shapes])
+    near = (np.abs(parts[None, :, 1, 2] - bottom[:, None]) <= SUPPORT_GAP_M) & (
+        (parts[None, :, 0, 0] < hi[:, None, 0])
+        & (parts[None, :, 1, 0] > lo[:, None, 0])
+        & (parts[None, :, 0, 1] < hi[:, None, 1])
+        & (parts[None, :, 1, 1] > lo[:, None, 1])
+    )
+    support = np.zeros((len(shapes), len(shapes)), dtype=bool)
+    a_idx, p_idx = np.nonzero(near)
+    support[a_idx, owner[p_idx]] = True
+    z_gap = np.maximum(lo[:, None, 2], lo[None, :, 2]) - np.minimum(hi[:, None, 2], hi[None, :, 2])
+    xy_gap = np.maximum(
+        np.maximum(lo[None, :, 0] - hi[:, None, 0], lo[:, None, 0] - hi[None, :, 0]),
+        np.maximum(lo[None, :, 1] - hi[:, None, 1], lo[:, None, 1] - hi[None, :, 1]),
+    )
+    next_to = (z_gap <= SUPPORT_GAP_M) & (xy_gap <= NEXT_TO_M)
+    return inside, support, next_to
+
+
+def _pair(a: NodeShape, b: NodeShape, maybe_inside: bool, maybe_on: bool) -> _PairResult:
+    """(A inside B, the top of B carrying A or None) — inside first, as `infer_relations`
+    asks; the prefilters' verdicts say which full tests can hold."""
+    if maybe_inside and is_inside(a, b):
+        return True, None
+    return False, _support_top(a, b) if maybe_on else None
+
+
+_PairResult = tuple[bool, float | None]
+
+
+def shape_key(s: NodeShape) -> bytes:
+    """The exact geometry of a node (everything a relation depends on but its id)."""
+    b = s.box
+    return input_key((b.center_m, b.extents_m, b.yaw_rad, s.parts, s.single, s.subject))
+
+
+def infer_relations(
+    shapes: Sequence[NodeShape],
+    robot: RobotSummary | None,
+    memo: RecentValues[_PairResult | bool] | None = None,
+) -> set[Relation]:
+    """All binary relations among `shapes` (plus gripping); see the module docstring.
+    `memo` remembers each pair's tests by the two nodes' exact geometry (`shape_key`):
+    fixtures posed by the map relate the same way every update."""
     out: set[Relation] = set()
-    for a in shapes:
-        if not a.subject:
-            continue
-        tops: dict[str, float] = {}
-        for b in shapes:
-            if b.id == a.id:
-                continue
-            if is_inside(a, b):
-                out.add(Relation(subject=a.id, predicate="inside", object=b.id))
-                continue
-            top = _support_top(a, b)
-            if top is not None:
-                tops[b.id] = top
-        if tops:
-            best = max(tops.values())
-            out.update(
-                Relation(subject=a.id, predicate="on_top_of", object=bid)
-                for bid, t in tops.items()
-                if t >= best - STACK_TOL_M
-            )
-    subjects = [s for s in shapes if s.subject]
-    for i, a in enumerate(subjects):
-        for b in subjects[i + 1 :]:
-            if _next_to(a, b):
-                out.add(Relation(subject=a.id, predicate="next_to", object=b.id))
-                out.add(Relation(subject=b.id, predicate="next_to", object=a.id))
+    if not shapes:
+        return out
+    inside, support, near = _candidates(shapes)
+    pairs = [
+        (i, j)
+        for i, a in enumerate(shapes)
+        if a.subject
+        for j in np.flatnonzero(inside[i] | support[i]).tolist()
+        if shapes[j].id != a.id
+    ]
+    subjects = [i for i, s in enumerate(shapes) if s.subject]
+    beside = [(i, j) for k, i in enumerate(subjects) for j in subjects[k + 1 :] if near[i, j]]
+
+    def tests(rows: list[int]) -> list[_PairResult | bool]:
+        done: list[_PairResult | bool] = []
+        for r in rows:
+            if r < len(pairs):
+                i, j = pairs[r]
+                done.append(_pair(shapes[i], shapes[j], bool(inside[i, j]), bool(support[i, j])))
+            else:
+                i, j = beside[r - len(pairs)]
+                done.append(_next_to(shapes[i], shapes[j]))
+        return done
+
+    if memo is None:
+        results = tests(list(range(len(pairs) + len(beside))))
+    else:
+        key = [shape_key(s) for s in shapes]
+        keys = [b"in" + key[i] + key[j] for i, j in pairs]
+        keys += [b"by" + key[i] + key[j] for i, j in beside]
+        results = memo.get_many(keys, tests)
+    tops: dict[int, dict[str, float]] = {}
+    for (i, j), res in zip(pairs, results[: len(pairs)], strict=True):
+        ins, top = res  # type: ignore[misc]
+        a, b = shapes[i], shapes[j]
+        if ins:
+            out.add(Relation(subject=a.id, predicate="inside", object=b.id))
+        elif top is not None:
+            tops.setdefault(i, {})[b.id] = top
+    for i, t in tops.items():
+        best = max(t.values())
+        out.update(
+            Relation(subject=shapes[i].id, predicate="on_top_of", object=bid)
+            for bid, top in t.items()
+            if top >= best - STACK_TOL_M
+        )
+    for (i, j), res in zip(beside, results[len(pairs) :], strict=True):
+        if res:
+            a, b = shapes[i], shapes[j]
+            out.add(Relation(subject=a.id, predicate="next_to", object=b.id))
+            out.add(Relation(subject=b.id, predicate="next_to", object=a.id))
     held = gripped_node(shapes, robot)
     if held is not None:
         out.add(Relation(subject=ROBOT_NODE, predicate="gripping", object=held))

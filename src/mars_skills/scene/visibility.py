@@ -7,7 +7,7 @@ silhouette there (clipped to the image); `view_direction_xy` is where the camera
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
@@ -33,38 +33,70 @@ def silhouette_px(box: YawBox, frame: CameraFrame) -> float:
     """Area (pixels) of the box's projection in `frame`, clipped to the image; 0 when any
     corner is behind the camera. Inside the image it is the summed area of the faces turned
     to the camera (they tile a convex silhouette), else the clipped hull of the corners."""
+    return float(silhouettes_px([box], frame)[0])
+
+
+def silhouettes_px(boxes: Sequence[YawBox], frame: CameraFrame) -> np.ndarray:
+    """(B,) `silhouette_px` of each box, the projections of all boxes in one pass (only
+    boxes reaching past the image edge take the per-box hull and clip)."""
+    if not boxes:
+        return np.zeros(0)
     T = frame.T_world_camera
-    p = (box.corners() - T[:3, 3]) @ T[:3, :3]
-    if np.any(p[:, 2] <= 1e-3):
-        return 0.0
+    corners = np.concatenate([b.corners() for b in boxes])
+    p = ((corners - T[:3, 3]) @ T[:3, :3]).reshape(len(boxes), 8, 3)
     K = frame.K
-    u = K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2]
-    v = K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):  # behind the camera: dropped below
+        u = K[0, 0] * p[..., 0] / p[..., 2] + K[0, 2]
+        v = K[1, 1] * p[..., 1] / p[..., 2] + K[1, 2]
     h, w = frame.depth_m.shape[:2]
-    if u.min() >= 0 and v.min() >= 0 and u.max() <= w and v.max() <= h:
-        fu, fv = u[_FACES], v[_FACES]
-        signed = 0.5 * (fu * v[_FACES_NEXT] - fv * u[_FACES_NEXT]).sum(axis=1)
-        # image v points down, so faces turned to the camera have negative signed area here
-        return float(np.maximum(-signed, 0.0).sum())
-    uv = np.c_[u, v]
-    try:
-        hull = uv[ConvexHull(uv).vertices]
-    except QhullError:
-        return 0.0
+    behind = np.any(p[..., 2] <= 1e-3, axis=1)
+    within = (u.min(axis=1) >= 0) & (v.min(axis=1) >= 0) & (u.max(axis=1) <= w)
+    within &= v.max(axis=1) <= h
+    fu, fv = u[:, _FACES], v[:, _FACES]
+    signed = 0.5 * (fu * v[:, _FACES_NEXT] - fv * u[:, _FACES_NEXT]).sum(axis=2)
+    # image v points down, so faces turned to the camera have negative signed area here
+    out = np.where(within, np.maximum(-signed, 0.0).sum(axis=1), 0.0)
+    out[behind] = 0.0
     image = np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]])
-    return polygon_area(clip_convex(hull, image))
+    for i in np.flatnonzero(~behind & ~within):
+        uv = np.c_[u[i], v[i]]
+        try:
+            hull = uv[ConvexHull(uv).vertices]
+        except QhullError:
+            continue
+        out[i] = polygon_area(clip_convex(hull, image))
+    return out
+
+
+AreaFn = Callable[[Sequence[YawBox], CameraFrame], np.ndarray]
+
+
+def visible_fractions(
+    boxes: Sequence[YawBox],
+    frames: Sequence[CameraFrame],
+    pixels_per_camera: Sequence[dict[int, int]],
+    areas: AreaFn = silhouettes_px,
+) -> list[float]:
+    """Per box: the best share (0 … 1) over cameras of its silhouette covered by the
+    object's pixels (`pixels_per_camera`: per box, pixels by camera index); `areas` gives
+    the silhouettes (`silhouettes_px`, or a memo of it)."""
+    best = np.zeros(len(boxes))
+    for ci, frame in enumerate(frames):
+        rows = [i for i, per in enumerate(pixels_per_camera) if ci in per]
+        if not rows:
+            continue
+        area = areas([boxes[i] for i in rows], frame)
+        for i, a in zip(rows, area, strict=True):
+            if a > 0:
+                best[i] = max(best[i], min(1.0, pixels_per_camera[i][ci] / a))
+    return [round(float(b), 3) for b in best]
 
 
 def visible_fraction(
     box: YawBox, frames: Sequence[CameraFrame], pixels_per_camera: dict[int, int]
 ) -> float:
     """Best share (0 … 1) over cameras of the box silhouette covered by the object's pixels."""
-    best = 0.0
-    for ci, n in pixels_per_camera.items():
-        area = silhouette_px(box, frames[ci])
-        if area > 0:
-            best = max(best, min(1.0, n / area))
-    return round(best, 3)
+    return visible_fractions([box], frames, [pixels_per_camera])[0]
 
 
 def view_direction_xy(
