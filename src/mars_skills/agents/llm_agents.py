@@ -128,6 +128,7 @@ def _report_for_prompt(ctx: MonitorContext) -> dict[str, Any]:
         d["telemetry"].pop("solve_time_ms_median", None)
         for check in d["telemetry"].get("termination_checks", ()):
             check.pop("latency_ms", None)
+        d["telemetry"].pop("samples", None)  # the time series is for plots, not for prompts
     return d
 
 

@@ -49,6 +49,8 @@ BRAKE_GAIN_PER_S = 10.0
 """Near a joint limit the commanded speed is at most 10/s × (distance to limit − 1.5°): the
 arm slows to a stop 1.5° inside it: the servo overshoots by up to ~1° while the other joints
 move at full speed, and the runtime monitor stops at 0.5° beyond the limit."""
+LIMIT_HOLD_S = 0.3
+"""A joint held at its limit this long while the motion asks past it is a `fault()`."""
 TRACKING_GAIN_PER_S = 8.0
 """k_p of the set-point tracking (1/s): a 1 mm lag adds 8 mm/s to the feed-forward."""
 
@@ -80,6 +82,8 @@ class CRIArm:
         self._qd_cmd = np.zeros(6)
         self._sent: deque[tuple[float, np.ndarray]] = deque(maxlen=256)  # (monotonic s, qd)
         self._vacuum_on = False
+        self._pressed_since: float | None = None
+        self._fault: str | None = None
         self._t0 = time.monotonic()
         self._next_tick = self._t0
 
@@ -149,7 +153,9 @@ class CRIArm:
             # brake toward a joint limit so the servo's overshoot stays inside it
             room_lo = np.maximum(q_now - (self._q_lo + LIMIT_MARGIN_RAD), 0.0)
             room_hi = np.maximum((self._q_hi - LIMIT_MARGIN_RAD) - q_now, 0.0)
-            qd = np.clip(qd, -BRAKE_GAIN_PER_S * room_lo, BRAKE_GAIN_PER_S * room_hi)
+            held = np.clip(qd, -BRAKE_GAIN_PER_S * room_lo, BRAKE_GAIN_PER_S * room_hi)
+            self._note_limit(q_now, qd, held)
+            qd = held
             qd = np.clip(qd, -self._qd_max, self._qd_max)
         self._qd_cmd = qd
         self._sent.append((time.monotonic(), qd.copy()))
@@ -192,6 +198,30 @@ class CRIArm:
             tau_nm=np.zeros(6),
             gripper=self.gripper_state(),
         )
+
+    def fault(self) -> str | None:
+        """A joint held at its limit for LIMIT_HOLD_S while the motion asks past it (what the
+        controller's KINSTATE 13/14 says when a jog reaches a limit), else None."""
+        return self._fault
+
+    def _note_limit(self, q_now: np.ndarray, wanted: np.ndarray, held: np.ndarray) -> None:
+        near = (self._q_hi - q_now < 2 * LIMIT_MARGIN_RAD) | (
+            q_now - self._q_lo < 2 * LIMIT_MARGIN_RAD
+        )
+        cut = np.abs(wanted - held) > np.radians(1.0)  # the brake takes > 1°/s off the motion
+        pressed = [int(j) for j in np.flatnonzero(cut & near)]
+        now = time.monotonic()
+        if not pressed:
+            self._pressed_since, self._fault = None, None
+            return
+        self._pressed_since = self._pressed_since or now
+        if now - self._pressed_since >= LIMIT_HOLD_S:
+            j = pressed[0]
+            limit = self._q_hi[j] if wanted[j] > 0 else self._q_lo[j]
+            self._fault = (
+                f"joint {j + 1} at {np.degrees(q_now[j]):.1f}° is held at its limit "
+                f"{np.degrees(limit):.0f}° while the motion asks past it"
+            )
 
     def _commanded_since(self, t0: float) -> np.ndarray:
         """∫ commanded joint velocity dt from monotonic time `t0` to now (rad)."""

@@ -40,6 +40,9 @@ class Arm(Protocol):
       controlled arm refuses OSC skills with that reason).
     - `state_key()` changes whenever the arm or the scene may have changed (a cache key for
       perception: one scene graph per instant).
+    - `fault()` is a condition the arm's own controller reports that ends the skill (a joint
+      held at its limit while the motion asks past it); None when there is none. The
+      executor stops the skill with it as a `joint_limit` safety stop.
     """
 
     robot: RobotSpec
@@ -77,6 +80,8 @@ class Arm(Protocol):
     def gripper_state(self) -> GripperState: ...  # and its sensor (holding, opening, vacuum)
 
     def state_key(self) -> Hashable: ...
+
+    def fault(self) -> str | None: ...  # what the arm's own controller stopped for, or None
 
 
 @runtime_checkable

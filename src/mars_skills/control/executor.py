@@ -27,10 +27,12 @@ from mars_skills.control.ik import ArmIK, IKConfig
 from mars_skills.control.mpc import MPCConfig, MPCStatus, PoseMPC
 from mars_skills.control.osc import OSCGains, OSCStatus, osc_torques
 from mars_skills.control.report import (
+    SAMPLE_PERIOD_S,
     ExecutionReport,
     ExecutionStatus,
     GripperEvent,
     Telemetry,
+    TelemetrySample,
     TerminationCheck,
 )
 from mars_skills.control.safety import (
@@ -50,8 +52,8 @@ from mars_skills.control.targets import (
     resolve_waypoints,
 )
 from mars_skills.control.termination import check_termination
-from mars_skills.errors import LinkLost
 from mars_skills.control.tool_frame import ToolFrameAdapter
+from mars_skills.errors import LinkLost
 from mars_skills.scene.relation import Relation
 from mars_skills.sim.scene_spec import SceneSpec
 from mars_skills.skill import MPCController, OSCController, Skill
@@ -112,6 +114,7 @@ class _Outcome:
     events: list[SafetyEvent] = field(default_factory=list)
     solve_ms: list[float] = field(default_factory=list)
     checks: list[TerminationCheck] = field(default_factory=list)
+    samples: list[TelemetrySample] = field(default_factory=list)
 
 
 @dataclass
@@ -235,6 +238,7 @@ class Executor:
             controller_failures=tr.failures,
             solve_time_ms_median=round(float(np.median(out.solve_ms)), 3) if out.solve_ms else 0.0,
             termination_checks=tuple(out.checks),
+            samples=tuple(out.samples),
         )
         return ExecutionReport(
             skill=skill.name,
@@ -454,9 +458,21 @@ class Executor:
             force = w.external_force_n()
             p2, R2 = w.tcp_pose()
             out.trace.add(p2, float(np.linalg.norm(v)), force)
+            if w.time_s - t0 >= len(out.samples) * SAMPLE_PERIOD_S:
+                out.samples.append(
+                    TelemetrySample(
+                        round(w.time_s - t0, 3),
+                        round(float(np.linalg.norm(v)), 4),
+                        round(force, 2),
+                        closed,
+                    )
+                )
             stop = self.monitor.check(
                 w.time_s - t0, w.joint_positions(), w.joint_velocities(), force
             )
+            fault = w.fault()
+            if stop is None and fault is not None:
+                stop = SafetyEvent("joint_limit", fault, round(w.time_s - t0, 4))
             if stop is not None:
                 out.events.append(stop)
                 return end("safety_stop", stop.reason)

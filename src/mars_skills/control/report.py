@@ -41,6 +41,21 @@ class TerminationCheck:
 
 
 @dataclass(frozen=True)
+class TelemetrySample:
+    """The arm at one instant of a skill, for plots: sim s since the skill's start, TCP speed
+    (m/s), contact force (N), gripper commanded closed."""
+
+    time_s: float
+    tcp_speed_m_s: float
+    contact_force_n: float
+    gripper_closed: bool
+
+
+SAMPLE_PERIOD_S = 0.1
+"""`Telemetry.samples` are taken this often (10 Hz: a 15 s skill keeps 150)."""
+
+
+@dataclass(frozen=True)
 class Telemetry:
     """Summary of what the arm did. Positions in metres (world), times in sim seconds."""
 
@@ -58,6 +73,7 @@ class Telemetry:
     controller_failures: int
     solve_time_ms_median: float
     termination_checks: tuple[TerminationCheck, ...] = ()
+    samples: tuple[TelemetrySample, ...] = ()  # over time, at SAMPLE_PERIOD_S (plots only)
 
 
 @dataclass(frozen=True)

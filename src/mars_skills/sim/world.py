@@ -304,6 +304,11 @@ class World:
         """The simulated arm takes joint torques as well as joint targets (OSC needs them)."""
         return True
 
+    def fault(self) -> str | None:
+        """None: the simulated joint controller reports nothing (the executor's runtime
+        monitor sees the joints themselves)."""
+        return None
+
     def state_key(self) -> Hashable:
         """Changes whenever the simulated state may have: (time, joint positions of the
         whole model); time alone repeats, as the clock restarts at 0 after a reset."""
