@@ -7,6 +7,7 @@ import sys
 from collections.abc import Callable
 from enum import StrEnum
 from functools import wraps
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 import typer
@@ -52,6 +53,29 @@ NoiseOpt = Annotated[
     typer.Option(
         help="Sensor noise preset: none (a perfect camera) or realsense (sim/noise.py); "
         "default: the scene file's [sensors], else none."
+    ),
+]
+WorkersOpt = Annotated[
+    int,
+    typer.Option(min=1, help="Cells run at once: worker processes (Ray tasks with --ray)."),
+]
+RayOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--ray",
+        metavar="auto|ADDRESS",
+        help="Run the cells on Ray: auto (the cluster RAY_ADDRESS names, else a local Ray with "
+        "--workers CPUs) or a cluster's HOST:PORT / ray://HOST:PORT. "
+        "Needs the extra mars-skills\\[ray].",
+    ),
+]
+CacheOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--cache",
+        metavar="DIR",
+        help="Keep each finished cell as a JSON file in DIR; a rerun takes the cells found "
+        "there (same arguments, same code) instead of running them: resumes a stopped run.",
     ),
 ]
 

@@ -9,10 +9,13 @@ import typer
 from rich.table import Table
 
 from mars_skills.cli.common import (
+    CacheOpt,
     JsonOpt,
     NoiseOpt,
+    RayOpt,
     SegmenterChoice,
     SegmenterOpt,
+    WorkersOpt,
     out,
     parse_seeds,
     print_json,
@@ -54,7 +57,7 @@ def eval_novel(
     ),
     trials: Annotated[int, typer.Option(min=1, help="Trials per cell.")] = 5,
     seeds: Annotated[str, typer.Option(help="Comma-separated base seeds (≥ 0).")] = "0",
-    workers: Annotated[int, typer.Option(min=1, help="Worker processes.")] = 1,
+    workers: WorkersOpt = 1,
     memory: Annotated[
         str, typer.Option(help="empty | transfer (learned the cup and the concave box) | both.")
     ] = "both",
@@ -67,11 +70,14 @@ def eval_novel(
     ] = None,
     segmenter: SegmenterOpt = SegmenterChoice.sim,
     noise: NoiseOpt = None,
+    ray: RayOpt = None,
+    cache: CacheOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Novel objects: S_R, T_S and skills per success per (object, robot, task), from an empty
     memory and from one that learned the paper's cup and concave box (offline agents)."""
     from mars_skills.eval import novel
+    from mars_skills.eval.runner import make_runner
     from mars_skills.outputs import check_writable_dir
 
     robot_list = tuple(_names("--robots", robots, novel.ROBOTS))
@@ -81,6 +87,7 @@ def eval_novel(
         raise MarsError(f"--memory {memory!r}; valid: empty, transfer, both")
     seed_list = parse_seeds(seeds)
     sense = sensing(segmenter, noise)
+    make_runner(workers, ray=ray, cache_dir=cache)  # checks --ray before any work
     object_list = None if objects is None else _names("--objects", objects)
     novel.pick(novel.discover(scenes), object_list)  # every name checked before any work
     if out_dir is not None:
@@ -99,6 +106,9 @@ def eval_novel(
         scenes,
         out_dir,
         sense,
+        ray,
+        cache,
+        progress=True,  # on stderr, and only when it is a terminal
     )
     if as_json:
         print_json(result)

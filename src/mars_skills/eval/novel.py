@@ -23,14 +23,14 @@ import shutil
 import statistics
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 from mars_skills.errors import MarsError, UnknownNameError
+from mars_skills.eval.cache import CellCache, digest
+from mars_skills.eval.runner import make_runner
 from mars_skills.sensing import Sensing, perceived_with
-from mars_skills.sim.framebuffer import one_render_thread
 
 MemoryStart = Literal["empty", "transfer"]
 MEMORIES: tuple[MemoryStart, ...] = ("empty", "transfer")
@@ -114,14 +114,16 @@ def learn_transfer(
     max_skills: int,
     sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
 ) -> dict[str, Any]:
-    """Fill `memory_dir` with what `robot` learns on the paper's cup and concave box (runs in
-    a worker process); per task, the trials it took and whether one succeeded."""
+    """Fill `memory_dir` (emptied first) with what `robot` learns on the paper's cup and
+    concave box (runs in a worker process); per task, the trials it took and whether one
+    succeeded."""
     from mars_skills.agents.offline import OfflineMonitor, OfflinePlanner
     from mars_skills.backends.sim import SimSession
     from mars_skills.loop import LoopConfig, run_loop
     from mars_skills.memory import SkillMemory
     from mars_skills.sim.tasks import get_task
 
+    shutil.rmtree(memory_dir, ignore_errors=True)  # a rerun after a kill starts afresh
     memory = SkillMemory(memory_dir)
     learned = []
     with SimSession("tabletop", robot=robot, **sensing.session_kwargs()) as session:
@@ -248,46 +250,47 @@ def run(
     scenes: Path = DEFAULT_SCENES,
     out_dir: Path | None = None,
     sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
+    ray: str | None = None,
+    cache_dir: Path | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """The benchmark over every (object, robot, task, memory, seed); see the module docstring.
-    `out_dir`: a trace folder per cell, `<object>-<robot>-<task>-<memory>-s<seed>`."""
+    `out_dir`: a trace folder per cell, `<object>-<robot>-<task>-<memory>-s<seed>`. The cells
+    run on `make_runner(workers, ray=ray, cache_dir=cache_dir, progress=progress)`; with a
+    cache, the transfer memories are kept in it too (under `transfer/`)."""
     chosen = pick(discover(scenes), objects)
+    runner = make_runner(workers, ray=ray, cache_dir=cache_dir, progress=progress)
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory() as tmp, _pool(workers) as pool:
-        sources: dict[str, Path] = {r: Path(tmp) / f"transfer_{r}" for r in robots}
+    with tempfile.TemporaryDirectory() as tmp:
+        kept = cache_dir / "transfer" if cache_dir is not None else Path(tmp)
+        sources = {r: kept / f"{r}-{digest((r, max_skills, sensing))[:16]}" for r in robots}
         transfer: list[dict[str, Any]] = []
         if "transfer" in memories:
-            transfer = list(
-                pool.map(
-                    learn_transfer,
-                    list(robots),
-                    [sources[r] for r in robots],
-                    [max_skills] * len(robots),
-                    [sensing] * len(robots),
-                )
-            )
+            learn = [(r, sources[r], max_skills, sensing) for r in robots]
+            for job in learn:
+                if cache_dir is not None and not job[1].is_dir():  # deleted: learn it again
+                    CellCache(cache_dir).forget(learn_transfer, job)
+            transfer = runner.map(learn_transfer, learn, label="novel: transfer memories")
         jobs = [
-            (o, r, k, m, s)
+            (
+                o,
+                r,
+                k,
+                m,
+                s,
+                trials,
+                max_skills,
+                sources[r] if m == "transfer" else None,
+                None if out_dir is None else out_dir / f"{o.name}-{r}-{k}-{m}-s{s}",
+                sensing,
+            )
             for o in chosen
             for r in robots
             for k in tasks
             for m in memories
             for s in seeds
         ]
-        cells = list(
-            pool.map(
-                run_cell,
-                *zip(*jobs, strict=True),
-                [trials] * len(jobs),
-                [max_skills] * len(jobs),
-                [sources[r] if m == "transfer" else None for _, r, _, m, _ in jobs],
-                [
-                    None if out_dir is None else out_dir / f"{o.name}-{r}-{k}-{m}-s{s}"
-                    for o, r, k, m, s in jobs
-                ],
-                [sensing] * len(jobs),
-            )
-        )
+        cells = runner.map(run_cell, jobs, label="novel")
     table = []
     for o in chosen:
         for r in robots:
@@ -324,22 +327,3 @@ def run(
         "cells": cells,
         "wall_s": round(time.perf_counter() - t0, 2),
     }
-
-
-class _Serial:
-    """A stand-in for a process pool with one worker: `map` in this process."""
-
-    def map(self, fn: Any, *iterables: Any) -> Any:
-        return map(fn, *iterables)
-
-    def __enter__(self) -> _Serial:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-
-def _pool(workers: int) -> Any:
-    if workers > 1:
-        return ProcessPoolExecutor(workers, initializer=one_render_thread)
-    return _Serial()

@@ -18,14 +18,14 @@ import statistics
 import tempfile
 import time
 from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from mars_skills.errors import MarsError, UnknownNameError
+from mars_skills.eval.cache import digest
+from mars_skills.eval.runner import make_runner
 from mars_skills.sensing import Sensing, perceived_with
-from mars_skills.sim.framebuffer import one_render_thread
 
 VARIANTS = ("mars", "no_monitor", "no_memory", "planner_only")
 
@@ -169,22 +169,26 @@ def run(
     tasks: list[str] | None = None,
     words: Mapping[str, Mapping[str, str]] | None = None,
     sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
+    ray: str | None = None,
+    cache_dir: Path | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """The table (see the module's docstring); with `words`, on renamed copies of the scenes;
-    perception as `sensing` says."""
+    perception as `sensing` says. The cells run on `make_runner(workers, ray=ray,
+    cache_dir=cache_dir, progress=progress)`; with a cache, the renamed copies are kept in it
+    too (under `renamed/`), so a rerun finds its cells again."""
     rows = select(tasks)
+    runner = make_runner(workers, ray=ray, cache_dir=cache_dir, progress=progress)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         if words is not None:
-            rows = renamed_rows(rows, words, Path(tmp))
+            kept = cache_dir / "renamed" / digest(words)[:16] if cache_dir else None
+            rows = renamed_rows(rows, words, kept or Path(tmp))
         jobs = [
             (r, v, s, trials, max_skills, sensing) for r in rows for v in variants for s in seeds
         ]
-        if workers > 1:
-            with ProcessPoolExecutor(workers, initializer=one_render_thread) as pool:
-                cells = list(pool.map(run_one, *zip(*jobs, strict=True)))
-        else:
-            cells = [run_one(*j) for j in jobs]
+        label = "table2 (renamed)" if words is not None else "table2"
+        cells = runner.map(run_one, jobs, label=label)
     table = []
     for r in rows:
         for v in variants:
@@ -243,12 +247,30 @@ def compare(
     max_skills: int = 8,
     tasks: list[str] | None = None,
     sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
+    ray: str | None = None,
+    cache_dir: Path | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """The table on the original scenes and on renamed copies, same seeds: per (row, variant)
     the successful trials of each (over every seed) and `difference` = renamed − original.
-    `within_one` says whether every row differs by at most one trial."""
-    original = run(trials, seeds, variants, workers, max_skills, tasks, None, sensing)
-    renamed = run(trials, seeds, variants, workers, max_skills, tasks, words, sensing)
+    `within_one` says whether every row differs by at most one trial. Runner options as
+    `run`'s."""
+    original, renamed = (
+        run(
+            trials,
+            seeds,
+            variants,
+            workers,
+            max_skills,
+            tasks,
+            w,
+            sensing,
+            ray,
+            cache_dir,
+            progress,
+        )
+        for w in (None, words)
+    )
 
     def successes(result: dict[str, Any], task: str, variant: str) -> list[bool | None]:
         mine = [c for c in result["cells"] if c["task"] == task and c["variant"] == variant]
