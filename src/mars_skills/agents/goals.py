@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from mars_skills.agents.intent import Intent
+from mars_skills.agents.templates import is_release
 from mars_skills.scene.graph import ObjectNode, SceneGraph
 from mars_skills.scene.relation import Relation
 from mars_skills.skill import Skill
@@ -24,6 +25,9 @@ ROTATE_MAX_TILT = 0.25  # relative change of the box height that means it tipped
 # A footprint whose shorter side is at least this share of its longer one is treated as
 # square: its box looks the same every quarter turn.
 SQUARE_FOOTPRINT = 0.85
+# A square box's reading (modulo 90°) matches a commanded turn when within this: above the
+# yaw noise of a fitted box, below the 20° a commanded 70° turn reads away from no turn.
+ROTATE_MATCH_DEG = 12.0
 
 
 def _held(graph: SceneGraph, node: str) -> bool:
@@ -72,13 +76,29 @@ def yaw_turn_rad(before: ObjectNode, after: ObjectNode) -> tuple[float, float] |
     return _wrap(heading(after) - heading(before), math.pi), math.pi
 
 
+def turn_commanded_deg(skill: Skill) -> float:
+    """The turn about world z a skill commands its target (deg, + = left): its last
+    waypoint's yaw, which every waypoint's orientation is relative to the grasp by."""
+    wps = skill.controller.inputs.waypoints
+    return float(wps[-1].yaw_deg) if wps else 0.0
+
+
 def _rotated(
-    intent: Intent, before: SceneGraph, after: SceneGraph, min_deg: float = ROTATE_MIN_DEG
+    intent: Intent,
+    before: SceneGraph,
+    after: SceneGraph,
+    min_deg: float = ROTATE_MIN_DEG,
+    commanded_deg: float | None = None,
 ) -> tuple[bool, str]:
     """Whether `intent.target` turned at least `min_deg` in `intent.direction` ("right":
     clockwise seen from above, anything else: counter-clockwise) between the two graphs, in
     place, and was set down (resting on something; still held is fine: one skill's gripper
-    cannot let go after closing). (ok, what the graph shows)."""
+    cannot let go after closing). (ok, what the graph shows).
+
+    A square footprint shows a turn only modulo 90° (`yaw_turn_rad`): there a reading that
+    matches the turn the skills commanded (`commanded_deg`) modulo 90° within
+    `ROTATE_MATCH_DEG` also counts, when the commanded turn goes far enough the asked way
+    (a commanded 70° to the right reads as 20° to the left)."""
     t = intent.target
     a, b = before.node(t), after.node(t)
     if a is None or b is None:
@@ -92,7 +112,12 @@ def _rotated(
     seen = f"the {t} turned {turn_deg:+.0f} deg (modulo {period_deg:.0f}) and moved {moved:.3f} m"
     if moved > ROTATE_MAX_SHIFT_M:
         return False, f"{seen}: carried away, not turned in place"
-    if sign * turn_deg < min_deg:
+    matched = False
+    if commanded_deg is not None and period_deg < 180.0:
+        off = math.degrees(_wrap(math.radians(turn_deg - commanded_deg), turn[1]))
+        matched = sign * commanded_deg >= min_deg and abs(off) <= ROTATE_MATCH_DEG
+        seen += f" (commanded {commanded_deg:+.0f} deg)"
+    if sign * turn_deg < min_deg and not matched:
         way = "left" if sign > 0 else "right"
         return False, f"{seen}: not turned {min_deg:g} deg or more to the {way}"
     if not _resting(after, t):
@@ -114,8 +139,14 @@ def step_kind(skill: Skill) -> str:
     return "act"
 
 
-def goal_reached(intent: Intent, graph: SceneGraph, first: SceneGraph | None) -> bool:
-    """Whether the whole instruction is done, as far as the perceived graph shows."""
+def goal_reached(
+    intent: Intent,
+    graph: SceneGraph,
+    first: SceneGraph | None,
+    turned_deg: float | None = None,
+) -> bool:
+    """Whether the whole instruction is done, as far as the perceived graph shows;
+    `turned_deg`: what the trial's skills commanded a rotation to turn (see `_rotated`)."""
     f = intent.family
     if f in ("open_drawer", "close_drawer", "slide_door") and intent.part is not None:
         want = {
@@ -131,6 +162,8 @@ def goal_reached(intent: Intent, graph: SceneGraph, first: SceneGraph | None) ->
         return graph.holds(Relation(subject=intent.indicator, predicate=want))
     if f == "lift":
         return _held(graph, intent.target) and not _resting(graph, intent.target)
+    if f == "unstack":  # taken off: held up, on nothing
+        return _held(graph, intent.target) and not _resting(graph, intent.target)
     if f in ("place", "stack"):
         dest = intent.destination or ""
         rel = any(
@@ -141,7 +174,7 @@ def goal_reached(intent: Intent, graph: SceneGraph, first: SceneGraph | None) ->
         )
         return rel and not _held(graph, intent.target)
     if f == "rotate" and first is not None:
-        return _rotated(intent, first, graph)[0]
+        return _rotated(intent, first, graph, commanded_deg=turned_deg)[0]
     if f == "push" and first is not None:
         moved = pushed_m(intent, first, graph)
         return (
@@ -171,6 +204,10 @@ def step_succeeded(
     t = skill.target_object
     kind = step_kind(skill)
     rule = skill.termination
+    if is_release(skill):
+        if _held(after, t):
+            return False, f"the {t} is still in the gripper: it was not let go"
+        return True, f"the gripper let go of the {t}"
     if kind == "place" and _held(after, t):  # whatever the rule says, a place lets go
         return False, f"the {t} is still in the gripper: it was not released"
     if rule.required or rule.forbidden:
@@ -182,7 +219,8 @@ def step_succeeded(
             )
         return True, "the termination rule holds in the new scene graph"
     if intent is not None and intent.family == "rotate" and t == intent.target and kind != "place":
-        return _rotated(intent, before, after)  # the turn, whether it grips or pushes
+        # the turn, whether it grips or pushes
+        return _rotated(intent, before, after, commanded_deg=turn_commanded_deg(skill))
     if kind == "pick":
         if not _held(after, t):
             return False, f"the gripper does not hold the {t}"

@@ -30,6 +30,14 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
+from mars_skills.agents.reference import (
+    HAND_WORDS,
+    HELD_WORDS,
+    covered_surface,
+    held_object,
+    nearest,
+    stack_base,
+)
 from mars_skills.scene.graph import ObjectNode, SceneGraph, UnseenObject
 
 Family = Literal[
@@ -90,7 +98,21 @@ COLOURS = {
     "beige",
 }
 SIZES = {"small", "large"}
-_DETERMINERS = {"the", "a", "an", "this", "that", "these", "those", "my", "your", "its", "their"}
+_DETERMINERS = {
+    "the",
+    "a",
+    "an",
+    "this",
+    "that",
+    "these",
+    "those",
+    "my",
+    "your",
+    "its",
+    "their",
+    "another",
+}
+_OTHER = {"another", "other"}  # "on another block": not the one already named or held
 _FILLER = {
     "please",
     "could",
@@ -129,6 +151,12 @@ _FILLER = {
     "all",
     "one",
     "side",
+    "are",
+    "is",
+    "am",
+    "currently",
+    "still",
+    "being",
 }
 _NP_FILLER = _FILLER - {"can"}  # after "the", "can" is a can
 _PREP_INTO = {"in", "into", "inside", "within"}
@@ -349,6 +377,10 @@ def _mentions(toks: list[str], vocab_words: set[str]) -> list[Mention]:
             while k >= 0 and toks[k] in _FILLER:
                 k -= 1
             prep = toks[k] if k >= 0 and toks[k] in _PREPS else None
+            if prep == "of" and k >= 2 and toks[k - 1] == "top" and toks[k - 2] in _PREP_ONTO:
+                prep = "on"  # "on top of X" puts onto X
+            if t in _OTHER:
+                phrase.insert(0, "other")
             out.append(Mention(tuple(phrase), i, prep))
         i = max(j, i + 1)
     return out
@@ -463,6 +495,34 @@ def _operate(part: ObjectNode, has: set[str], text: str) -> Intent | None:
     return None
 
 
+def candidates(m: Mention, graph: SceneGraph, vocab: list[_Entry]) -> list[str]:
+    """Every seen node `m` names as well as its best (`resolve`'s choice first): the choice
+    the words leave, for `reference.py` to settle."""
+    best = resolve(m, graph, vocab)
+    scores = {e.id: s for e in vocab if e.seen and (s := _score(m, e)) is not None}
+    return [best] + sorted(i for i, s in scores.items() if s == scores[best] and i != best)
+
+
+_NOT_OBJECTS = HAND_WORDS | {"stack", "pile", "tower"}  # "off the stack", "in your hand"
+_UNSTACK_WITH = {"off", "remove", "take", "separate", "split", "from", "apart"}
+
+
+def _phrases(toks: list[str], vocab_words: set[str]) -> tuple[list[Mention], bool]:
+    """The mentions, without the words that say an object is held ("the grasped block") and
+    without the gripper or a stack as objects ("in your hand", "off the stack") unless the
+    scene has such an object; and whether any phrase means the held object."""
+    held_ref = bool(set(toks) & HELD_WORDS)
+    out = []
+    for m in _mentions(toks, vocab_words):
+        words = tuple(w for w in m.words if w not in HELD_WORDS or w in vocab_words)
+        if words and words[-1] in _NOT_OBJECTS and words[-1] not in vocab_words:
+            held_ref = held_ref or words[-1] in HAND_WORDS
+            continue
+        if words:
+            out.append(Mention(words, m.start, m.prep))
+    return out, held_ref
+
+
 def ground(instruction: str, graph: SceneGraph) -> Intent:
     """The intent of `instruction` in `graph`; GroundingError says what is missing."""
     toks = tokens(instruction)
@@ -472,8 +532,21 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
     has = set(toks)
     vocab = _vocabulary(graph)
     vocab_words = {w for e in vocab for w in e.words}
-    mentions = _mentions(toks, vocab_words)
-    resolved = [(m, resolve(m, graph, vocab)) for m in mentions]
+    mentions, held_ref = _phrases(toks, vocab_words)
+    held = held_object(graph)
+    stacking = bool(has & {"stack", "stacked", "pile"})
+    into_words = _PREP_INTO | _PREP_ONTO
+    choices = {m: candidates(m, graph, vocab) for m in mentions}
+    # the held object, when the words fit it and say so, or it is what a place would move
+    resolved = [
+        (m, held if held in c and m.prep not in into_words and (held_ref or stacking) else c[0])
+        for m, c in choices.items()
+    ]
+    # "another block", "the other block": one the words fit that is not the held one
+    resolved = [
+        (m, next((c for c in choices[m] if c != held), oid) if "other" in m.words else oid)
+        for m, oid in resolved
+    ]
     if not resolved:
         names = sorted({_name_of(graph, e.id) for e in vocab if e.seen})
         raise GroundingError(
@@ -483,6 +556,10 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
     # "put X in Y", or no verb at all ("into the basket with the cup")
     placing = bool(has & _PLACE or not has & _VERBS) and any(
         m.prep in _PREP_INTO | _PREP_ONTO for m, _ in resolved
+    )
+    # "push the block into the drawer": a free object moved into something is a place
+    placing = placing or (
+        bool(has & _PUSH) and any(m.prep in _PREP_INTO for m, _ in resolved) and not direction
     )
     lifting = bool(has & _LIFT) and not (has & (_OPEN | _CLOSE))
     # a jointed part (or its handle, or its light) named with a verb that operates it
@@ -496,13 +573,20 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
     free = [(m, oid) for m, oid in resolved if _mechanism(graph, oid) is None]
     dests = [oid for m, oid in resolved if m.prep in _PREP_INTO | _PREP_ONTO]
     targets = [oid for m, oid in free if oid not in dests] or [oid for _, oid in free]
-    if "unstack" in has or ("stack" not in has and has & {"separate", "split"}):
-        return Intent("unstack", _upper(graph, targets) or "", text=instruction)
-    if "stack" in has:
-        if len(targets) >= 2 or (targets and dests):
-            dest = dests[0] if dests else targets[1]
-            if dest != targets[0]:
-                return Intent("stack", targets[0], destination=dest, text=instruction)
+    # every object the free phrases could mean ("the blocks": each block)
+    fits = [c for m, _ in free if m.prep not in into_words for c in choices[m]]
+    if (
+        "unstack" in has
+        or (stacking and has & _UNSTACK_WITH)
+        or (not stacking and has & {"separate", "split"})
+    ):
+        return Intent("unstack", _upper(graph, fits or targets) or "", text=instruction)
+    if stacking:
+        top = held if held is not None and held in fits else (targets[0] if targets else None)
+        named = [d for d in dests if d != top] + [t for t in targets if t != top]
+        base = named[0] if named else stack_base(graph, fits, top)
+        if top is not None and base is not None and base != top:
+            return Intent("stack", top, destination=base, text=instruction)
         raise GroundingError("name the two objects to stack, e.g. 'stack the red X on the blue X'")
     if not targets:
         raise GroundingError(
@@ -521,6 +605,21 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
             dest = others[0]
             prep = next((m.prep for m, oid in resolved if oid == dest), None)
             into = prep in _PREP_INTO or (prep is None and _hollow(graph, dest))
+            mine = next((choices[m] for m, oid in free if oid == target), [target])
+            if held not in mine and len(mine) > 1:  # "the block": the one nearest its goal
+                target = nearest(graph, mine, dest)
+            door = _mechanism(graph, dest)
+            if door is not None and door.articulation is not None:
+                # "in the sliding cabinet": onto the board its door slides over
+                board = (
+                    covered_surface(graph, door.id)
+                    if door.articulation.kind == "side_slide"
+                    else None
+                )
+                if board is not None:
+                    dest, into = board, False
+                elif door.articulation.kind != "pull_out":
+                    dest = door.id
             return Intent("place", target, destination=dest, text=instruction, into=into)
     if has & _LIFT or has & _PLACE:
         return Intent("lift", target, text=instruction)
@@ -537,8 +636,9 @@ def _hollow(graph: SceneGraph, oid: str) -> bool:
 
 
 def _upper(graph: SceneGraph, candidates: list[str]) -> str | None:
-    """Of `candidates`, one that stands on another object of the scene (to unstack)."""
-    free = {n.id for n in graph.nodes if _mechanism(graph, n.id) is None}
+    """Of `candidates`, one that stands on another movable object of the scene (not on a
+    fixture of the map: the table is no stack), to unstack."""
+    free = {n.id for n in graph.nodes if _mechanism(graph, n.id) is None and n.source != "map"}
     for r in graph.relations:
         named = not candidates or r.subject in candidates or r.object in candidates
         if r.predicate == "on_top_of" and r.object in free and r.subject in free and named:

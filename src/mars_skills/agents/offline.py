@@ -12,14 +12,21 @@ from __future__ import annotations
 
 import contextlib
 import random
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from mars_skills.agents.goals import goal_reached, step_kind, step_succeeded
+from mars_skills.agents.goals import goal_reached, step_kind, step_succeeded, turn_commanded_deg
 from mars_skills.agents.intent import GroundingError, Intent, ground
-from mars_skills.agents.protocol import MonitorContext, PlannerContext, Stop, Verdict
-from mars_skills.agents.templates import first_skill
+from mars_skills.agents.protocol import (
+    HistoryEntry,
+    MonitorContext,
+    PlannerContext,
+    Stop,
+    Verdict,
+)
+from mars_skills.agents.templates import first_skill, is_release, release
 from mars_skills.memory import ObjectDescriptor
 from mars_skills.scene.graph import SceneGraph
 from mars_skills.scene.grasps import PARALLEL_OPENING_M
@@ -131,8 +138,6 @@ class OfflinePlanner:
             intent = ground(ctx.instruction, graph0)
         except GroundingError as e:
             return Stop(reason=str(e), failed=True)
-        if goal_reached(intent, ctx.graph, graph0):
-            return Stop(reason="the scene graph shows the instruction is done")
         last = ctx.history[-1] if ctx.history else None
         holding = next(
             (
@@ -142,6 +147,9 @@ class OfflinePlanner:
             ),
             None,
         )
+        if goal_reached(intent, ctx.graph, graph0, _turned_deg(ctx.history, intent)):
+            let_go = self._release(ctx, intent, holding)
+            return let_go or Stop(reason="the scene graph shows the instruction is done")
         picked = next(
             (
                 h.skill
@@ -173,6 +181,8 @@ class OfflinePlanner:
         for r in ctx.retrieved:
             if r.score < self.min_retrieval_score or step_kind(r.skill) != kind:
                 continue
+            if is_release(r.skill):
+                continue
             if not _fits(r.skill, intent, ctx.graph, r.target_extents_m):
                 continue
             skill = _retarget(r.skill, intent, ctx.robot, ctx.graph, r.target_extents_m)
@@ -181,6 +191,40 @@ class OfflinePlanner:
             if skill.name not in tried:
                 return skill
         return want
+
+    def _release(self, ctx: PlannerContext, intent: Intent, holding: str | None) -> Skill | None:
+        """Let go of what the gripper still holds once the goal is reached (a drawer's handle,
+        a turned block), unless holding it is the goal (a lift): the next instruction of a
+        chain starts with the arm free. None when nothing is held, or the skill that took it
+        is not in this trial's history, or letting go was tried twice already."""
+        if holding is None or intent.family in ("lift", "unstack"):
+            return None
+        if sum(1 for h in ctx.history if is_release(h.skill)) >= 2:
+            return None
+        took = next(
+            (
+                h.skill
+                for h in reversed(ctx.history)
+                if h.skill.target_object == holding
+                and h.skill.gripper_policy.mode in ("close_when_near", "close_when_far")
+            ),
+            None,
+        )
+        return None if took is None else release(took, ctx.robot)
+
+
+def _turned_deg(history: Sequence[HistoryEntry], intent: Intent) -> float | None:
+    """How far this trial's executed rotations of the intent's target were commanded to turn
+    it (deg, + = left), or None if none ran: a square block's box cannot show a turn past 45°
+    (`goals.yaw_turn_rad`), so the goal check compares the reading with what was commanded."""
+    if intent.family != "rotate":
+        return None
+    turns = [
+        turn_commanded_deg(h.skill)
+        for h in history
+        if h.skill.target_object == intent.target and h.status in ("completed", "terminated")
+    ]
+    return sum(turns) if turns else None
 
 
 @dataclass
@@ -207,7 +251,7 @@ class OfflineMonitor:
             return Verdict(
                 outcome="success",
                 feedback=f"{skill.name}: {seen}.",
-                remember=True,
+                remember=not is_release(skill),  # letting go is no skill worth keeping
                 task_complete=done,
             )
         why = self._diagnose(ctx, seen)

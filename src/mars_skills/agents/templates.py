@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from mars_skills.agents.intent import Intent
+from mars_skills.agents.reference import open_stretch
 from mars_skills.scene.graph import ObjectNode, SceneGraph
 from mars_skills.skill import Provenance, Skill
 
@@ -29,6 +30,10 @@ CLOSE_EXTRA_M = 0.01  # a drawer is pushed this far past closed
 # half turn, so the scene graph could not tell a quarter turn left from one right
 # (goals.yaw_turn_rad); well past the monitor's minimum turn (goals.ROTATE_MIN_DEG).
 TURN_DEG = 75.0
+# A square box reads a turn only modulo 90° (goals.yaw_turn_rad): 70° reads as 20° the other
+# way, far enough from no turn at all for the monitor to tell them apart, and past CALVIN's 60°.
+TURN_SQUARE_DEG = 70.0
+SQUARE_SHARE = 0.85  # goals.SQUARE_FOOTPRINT (not imported: goals imports this module)
 
 
 def _grasp_choice(graph: SceneGraph, node_id: str, prefer: tuple[str, ...]) -> str:
@@ -135,14 +140,16 @@ def place(
     # the held object from the base turns from here to the destination, so the arm arrives in
     # about the posture it picked in
     yaw = 0.0 if grasp["candidate"] == "top" else _turn_about_base_deg(graph, node, target)
+    # the open part of a board a sliding door half covers (a cabinet), else its centre
+    dx, dy = (round(v, 4) for v in open_stretch(graph, dest))
     return _skill(
         f"place_{intent.target}_{'in' if into else 'on'}_{dest}",
         f"Carry the held {intent.target} over the {dest}, lower it, release, retreat.",
         intent,
         grasp["candidate"],
         [
-            _wp("object", (0, 0, max(down, 0.0) + 0.12), "world", object=dest, yaw_deg=yaw),
-            _wp("object", (0, 0, down), "world", object=dest, tolerance_m=0.01, yaw_deg=yaw),
+            _wp("object", (dx, dy, max(down, 0.0) + 0.12), "world", object=dest, yaw_deg=yaw),
+            _wp("object", (dx, dy, down), "world", object=dest, tolerance_m=0.01, yaw_deg=yaw),
             _wp("previous", (0, 0, 0.12), "world", yaw_deg=yaw),
         ],
         {"mode": "open_when_near", "reference": "place", "tau_m": 0.012},
@@ -283,21 +290,32 @@ def press(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
     )
 
 
+PUSH_BEHIND_M = 0.03  # the tool comes down this far behind the object's back face
+PUSH_DEPTH_M = 0.02  # and this far below its top: about half a block's height
+
+
 def push(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
-    """Touch the target on the side away from where it should go (the grasp candidates'
-    sides are the robot's: "right" faces the robot's right) and push it `PUSH_M` along the
-    grasp's approach, which points the way to go, then lift off."""
-    side = "right" if intent.direction == "left" else "left"  # push from the opposite side
+    """Come down behind the target (the side away from where it should go, in the robot's
+    left/right), tool pointing down and closed, push it `PUSH_M` the asked way, lift off. A
+    tool lowered from above clears the table, where one coming in level beside a low block
+    would meet it."""
+    node = graph.node(intent.target)
+    r = graph.robot
+    left = np.asarray(r.left[:2] if r is not None and r.left is not None else (0.0, 1.0))
+    way = left * (1.0 if intent.direction == "left" else -1.0)
+    half = 0.5 * max(node.extents_m[:2]) if node is not None else 0.03
+    bx, by = (float(v) for v in np.round(-way * (half + PUSH_BEHIND_M), 4))
+    px, py = (float(v) for v in np.round(way * PUSH_M, 4))
     return _skill(
         f"push_{intent.target}_{intent.direction}",
-        f"Touch the {intent.target} on its {side} side and push it {100 * PUSH_M:.0f} cm to "
-        f"the {intent.direction}.",
+        f"Come down behind the {intent.target} and push it {100 * PUSH_M:.0f} cm to the "
+        f"{intent.direction}.",
         intent,
-        side,
+        "top",
         [
-            _wp(offset=(0, 0.0, -0.06), tolerance_m=0.005),
-            _wp(offset=(0, 0, -0.01), tolerance_m=0.005),
-            _wp("previous", (0, 0, PUSH_M), "grasp"),
+            _wp("object", (bx, by, 0.06), "world", object=intent.target, tolerance_m=0.005),
+            _wp("object", (bx, by, -PUSH_DEPTH_M), "world", object=intent.target),
+            _wp("previous", (px, py, 0), "world"),
             _wp("previous", (0, 0, 0.08), "world"),
         ],
         {"mode": "always_closed"},
@@ -309,7 +327,10 @@ def rotate(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
     """Grip the target from the top, raise it a little, turn it `TURN_DEG` about world z (left
     = counter-clockwise seen from above) and set it back down where it was. It stays in the
     gripper: a latched gripper policy cannot open again in the same skill."""
-    yaw = TURN_DEG if intent.direction != "right" else -TURN_DEG
+    node = graph.node(intent.target)
+    lo, hi = sorted(node.extents_m[:2]) if node is not None else (0.0, 1.0)
+    turn = TURN_SQUARE_DEG if lo >= SQUARE_SHARE * hi else TURN_DEG
+    yaw = turn if intent.direction != "right" else -turn
     return _skill(
         f"rotate_{intent.target}_{intent.direction}",
         f"Grip the {intent.target} from the top, lift it 1.5 cm, turn it {yaw:+g} deg and set "
@@ -325,6 +346,50 @@ def rotate(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
         ],
         {"mode": "close_when_near", "reference": "grasp", "tau_m": 0.012},
         robot,
+    )
+
+
+RELEASE_BACK_M = 0.06  # a release backs out this far along the grasp's approach, then rises
+RELEASE_UP_M = 0.08
+
+
+def release(gripping: Skill, robot: str) -> Skill:
+    """Let go of what `gripping` (the skill that closed the gripper on it) holds: open where
+    the tool is, back out along the approach it came in on, rise. A chain's next task starts
+    from the arm free (a drawer handle, a door, a switch, a turned block let go)."""
+    doc = gripping.model_dump(mode="json")
+    t = gripping.target_object
+    doc.update(
+        {
+            "name": f"release_{t}",
+            "description": f"Open the gripper on the {t}, back out along the approach, rise.",
+            "gripper_policy": {"mode": "always_open"},
+            "preconditions": [],
+            "termination": {},
+            "timeout_s": 8.0,
+        }
+    )
+    doc["controller"] = {
+        **doc["controller"],
+        "inputs": {
+            **doc["controller"]["inputs"],
+            "waypoints": [
+                _wp("previous", (0, 0, -RELEASE_BACK_M), "grasp", tolerance_m=0.01),
+                _wp("previous", (0, 0, RELEASE_UP_M), "world", tolerance_m=0.01),
+            ],
+        },
+    }
+    doc["provenance"] = {**doc["provenance"], "created_by": "offline-planner", "parent": None}
+    doc["provenance"]["embodiment"] = robot
+    return Skill.model_validate(doc)
+
+
+def is_release(skill: Skill) -> bool:
+    """A skill that only lets go and moves away: open gripper, no waypoint at a grasp or an
+    object (`release`'s shape, whoever wrote it)."""
+    wps = skill.controller.inputs.waypoints
+    return skill.gripper_policy.mode == "always_open" and all(
+        w.reference == "previous" for w in wps
     )
 
 
