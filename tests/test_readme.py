@@ -36,6 +36,9 @@ SMALL = {
     "bench graph-accuracy": "--seeds 1 --scene tabletop",
     "bench memory": "",
     "bench skills": "--trials 1 --task open_drawer --robot ur10e",
+    "bench cri": "--seconds 2 --commands 20",
+    "eval paper": "--quick --tables 2 --task pick_place_cube",
+    "eval lh-mtlc": "--chains 1 --variants mars --max-skills 2",
 }
 
 

@@ -34,6 +34,7 @@ import numpy as np
 from mars_skills.backends.cri.client import CRIClient
 from mars_skills.backends.cri.joints import cri_deg_to_q_rad, q_rad_to_cri_deg
 from mars_skills.backends.cri.messages import Status
+from mars_skills.backends.protocol import ArmFault
 from mars_skills.control.arm_model import ArmModel
 from mars_skills.errors import LinkLost
 from mars_skills.observation import GripperState, Proprioception
@@ -44,12 +45,14 @@ STATUS_LATENCY_S = 0.01
 or a lab LAN; the keep-alive carries a jog value up to one keep-alive period late)."""
 FOLLOWING_ERROR_RAD = np.radians(2.0)
 """Set-point minus actual joint beyond which the arm counts as held back (contact)."""
-LIMIT_MARGIN_RAD = np.radians(1.5)
+LIMIT_MARGIN_RAD = np.radians(0.2)
 BRAKE_GAIN_PER_S = 10.0
 """Near a joint limit the commanded speed is at most 10/s × (distance to limit − 1.5°): the
 arm slows to a stop 1.5° inside it: the servo overshoots by up to ~1° while the other joints
 move at full speed, and the runtime monitor stops at 0.5° beyond the limit."""
-LIMIT_HOLD_S = 0.3
+CONTACT_HOLD_S = 0.1
+"""A following error beyond FOLLOWING_ERROR_RAD this long is a contact `fault()`."""
+LIMIT_HOLD_S = 1.0
 """A joint held at its limit this long while the motion asks past it is a `fault()`."""
 TRACKING_GAIN_PER_S = 8.0
 """k_p of the set-point tracking (1/s): a 1 mm lag adds 8 mm/s to the feed-forward."""
@@ -83,6 +86,7 @@ class CRIArm:
         self._sent: deque[tuple[float, np.ndarray]] = deque(maxlen=256)  # (monotonic s, qd)
         self._vacuum_on = False
         self._pressed_since: float | None = None
+        self._held_back_since: float | None = None
         self._fault: str | None = None
         self._t0 = time.monotonic()
         self._next_tick = self._t0
@@ -199,10 +203,30 @@ class CRIArm:
             gripper=self.gripper_state(),
         )
 
-    def fault(self) -> str | None:
+    def fault(self) -> ArmFault | None:
         """A joint held at its limit for LIMIT_HOLD_S while the motion asks past it (what the
-        controller's KINSTATE 13/14 says when a jog reaches a limit), else None."""
-        return self._fault
+        controller's KINSTATE 13/14 says when a jog reaches a limit); or the arm held back
+        from its set-point by more than FOLLOWING_ERROR_RAD for CONTACT_HOLD_S (a contact:
+        the ReBeL has no force sensor, its following error is the evidence); else None."""
+        if self._fault is not None:
+            return ArmFault("joint_limit", self._fault)
+        status = self._status()
+        q = np.array(cri_deg_to_q_rad(status.joints_actual_deg[:6]))
+        q_set = np.array(cri_deg_to_q_rad(status.joints_setpoint_deg[:6]))
+        lag = np.abs(q_set - q)
+        now = time.monotonic()
+        if float(lag.max()) <= FOLLOWING_ERROR_RAD:
+            self._held_back_since = None
+            return None
+        self._held_back_since = self._held_back_since or now
+        if now - self._held_back_since < CONTACT_HOLD_S:
+            return None
+        axis = int(np.argmax(lag))
+        return ArmFault(
+            "contact",
+            f"contact: the arm is held back {np.degrees(lag[axis]):.1f}° from its set-point "
+            f"(axis A{axis + 1}), pushing against something",
+        )
 
     def _note_limit(self, q_now: np.ndarray, wanted: np.ndarray, held: np.ndarray) -> None:
         near = (self._q_hi - q_now < 2 * LIMIT_MARGIN_RAD) | (

@@ -12,7 +12,8 @@ positions in m in the world frame, time in s on the arm's own clock.
 from __future__ import annotations
 
 from collections.abc import Hashable, Iterable
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -28,6 +29,16 @@ if TYPE_CHECKING:
     from mars_skills.skill import Plan, Skill
 
 
+@dataclass(frozen=True)
+class ArmFault:
+    """What an arm's own controller stopped or held it for: `joint_limit` (a joint at its
+    limit while the motion asks past it) or `contact` (held back from its set-point, pushing
+    against something), with a one-line reason."""
+
+    kind: Literal["joint_limit", "contact"]
+    reason: str
+
+
 @runtime_checkable
 class Arm(Protocol):
     """One arm with its gripper.
@@ -41,8 +52,8 @@ class Arm(Protocol):
     - `state_key()` changes whenever the arm or the scene may have changed (a cache key for
       perception: one scene graph per instant).
     - `fault()` is a condition the arm's own controller reports that ends the skill (a joint
-      held at its limit while the motion asks past it); None when there is none. The
-      executor stops the skill with it as a `joint_limit` safety stop.
+      held at its limit while the motion asks past it; the arm held back from its set-point
+      by a contact); None when there is none. The executor stops the skill with it.
     """
 
     robot: RobotSpec
@@ -81,7 +92,7 @@ class Arm(Protocol):
 
     def state_key(self) -> Hashable: ...
 
-    def fault(self) -> str | None: ...  # what the arm's own controller stopped for, or None
+    def fault(self) -> ArmFault | None: ...  # what the arm's own controller reports, or None
 
 
 @runtime_checkable

@@ -10,12 +10,16 @@ import sys
 
 import typer
 
+from mars_skills.cli.camera import camera_app
 from mars_skills.cli.common import bench_app, fail
 from mars_skills.cli.graph import graph
 from mars_skills.cli.lab import lab_app
+from mars_skills.cli.lh_mtlc import eval_lh_mtlc
 from mars_skills.cli.memory import memory_app
 from mars_skills.cli.novel import eval_novel
-from mars_skills.cli.run import eval_table2, report, run
+from mars_skills.cli.paper import eval_paper
+from mars_skills.cli.report import report
+from mars_skills.cli.run import eval_table2, run
 from mars_skills.cli.sim import sim_app, tasks
 from mars_skills.cli.skill import skill_app
 
@@ -30,6 +34,7 @@ app.add_typer(skill_app, name="skill")
 app.add_typer(memory_app, name="memory")
 app.add_typer(bench_app, name="bench")
 app.add_typer(lab_app, name="lab")
+app.add_typer(camera_app, name="camera")
 app.command("tasks")(tasks)
 app.command("graph")(graph)
 app.command("run")(run)
@@ -37,6 +42,8 @@ app.command("report")(report)
 eval_app = typer.Typer(no_args_is_help=True, help="Regenerate the paper's tables.")
 eval_app.command("table2")(eval_table2)
 eval_app.command("novel")(eval_novel)
+eval_app.command("lh-mtlc")(eval_lh_mtlc)
+eval_app.command("paper")(eval_paper)
 app.add_typer(eval_app, name="eval")
 
 

@@ -7,7 +7,17 @@ from typing import Annotated
 
 import typer
 
-from mars_skills.cli.common import NoiseOpt, SceneOpt, SeedOpt, out, sensing, user_errors
+from mars_skills.cli.common import (
+    JsonOpt,
+    NoiseOpt,
+    SceneOpt,
+    SeedOpt,
+    bench_app,
+    out,
+    print_json,
+    sensing,
+    user_errors,
+)
 
 lab_app = typer.Typer(
     no_args_is_help=True, help="The lab: the simulated world served as a real robot (CRI)."
@@ -114,3 +124,31 @@ def lab_serve(
         sim.close()
         feed.close()
     out.print("stopped", markup=False, highlight=False)
+
+
+@bench_app.command("cri")
+@user_errors
+def bench_cri(
+    seconds: Annotated[float, typer.Option(min=1.0, help="Soak length (s).")] = 30.0,
+    commands: Annotated[int, typer.Option(min=1, help="Commands timed for the round trip.")] = 500,
+    status_rate: Annotated[
+        float, typer.Option(min=1.0, max=250.0, help="The lab's STATUS rate (Hz).")
+    ] = 20.0,
+    as_json: JsonOpt = False,
+) -> None:
+    """The CRI link on loopback: command round trip, STATUS rate, keep-alive soak."""
+    from mars_skills.bench.cri import run
+
+    result = run(seconds, commands, status_rate)
+    if as_json:
+        print_json(result)
+        return
+    rt = result["round_trip_ms"]
+    out.print(
+        f"round trip median {rt['median']} ms, p99 {rt['p99']} ms; STATUS "
+        f"{result['status_rate_hz']['received']} Hz; soak {result['soak_s']} s, keep-alive max "
+        f"gap {result['keepalive_max_gap_ms']} ms (watchdog {result['watchdog_s']} s), control "
+        f"kept: {result['control_kept']}",
+        markup=False,
+        highlight=False,
+    )

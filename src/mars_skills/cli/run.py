@@ -13,13 +13,15 @@ from rich.table import Table
 from rich.text import Text
 
 from mars_skills.cli.common import (
+    CacheOpt,
     JsonOpt,
     NoiseOpt,
+    RayOpt,
     RobotOpt,
-    SceneOpt,
     SeedOpt,
     SegmenterChoice,
     SegmenterOpt,
+    WorkersOpt,
     check_instruction,
     out,
     parse_seeds,
@@ -135,10 +137,77 @@ def _apply_initial(session: Any, items: list[str]) -> None:
             raise UnknownNameError("jointed object or indicator", name, [*joints, *lights])
 
 
+def _check_link_flags(
+    backend: str | None, camera: str | None, segmenter: SegmenterChoice | None, noise: str | None
+) -> None:
+    """--backend and --camera come together; perception over links is id-free and the noise
+    is the camera's own."""
+    if backend is None or camera is None:
+        raise MarsError(
+            "--backend and --camera go together: the arm's link (cri://HOST:PORT) and the "
+            "camera's (tcp://HOST:PORT)"
+        )
+    if segmenter == SegmenterChoice.sim:
+        raise MarsError(
+            "--segmenter sim needs the simulator's object ids; over --backend perception is "
+            "always geometric (leave --segmenter out)"
+        )
+    if noise is not None:
+        raise MarsError(
+            "--noise applies to simulated cameras; a lab's cameras have their own "
+            "(`mars lab serve --noise`)"
+        )
+
+
+def _open_session(
+    scene: str | None, robot: str | None, sense: Any, backend: str | None, camera: str | None
+) -> Any:
+    """The simulator, or (with --backend) the arm and cameras over their links."""
+    if backend is None:
+        from mars_skills.backends.sim import SimSession
+
+        return SimSession(scene or "tabletop", robot=robot, **sense.session_kwargs())
+    from mars_skills.backends.remote import RemoteBackend
+    from mars_skills.errors import LinkLost
+    from mars_skills.sim.scene_loader import load_scene
+
+    assert camera is not None  # _check_link_flags
+    if robot is None:
+        raise MarsError("--backend needs --robot (the arm behind the link, e.g. --robot rebel)")
+    try:
+        return RemoteBackend(backend, camera, robot, load_scene(scene) if scene else None)
+    except LinkLost as e:
+        raise MarsError(f"cannot start the run over the links: {e}") from None
+
+
+def _parse_set(items: list[str]) -> dict[str, float | bool]:
+    """--set NAME=VALUE for a lab (which checks names and ranges): on/off or a number."""
+    values: dict[str, float | bool] = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        if not eq:
+            raise MarsError(f"--set {item!r}: write NAME=VALUE, e.g. drawer=0.22 or led=on")
+        if value.lower() in ("on", "off", "true", "false"):
+            values[name] = value.lower() in ("on", "true")
+            continue
+        try:
+            values[name] = float(value)
+        except ValueError:
+            raise MarsError(f"--set {item!r}: {value!r} is not a number or on/off") from None
+    return values
+
+
 @user_errors
 def run(
     instruction: Annotated[str, typer.Argument(help="What the robot should do.")],
-    scene: SceneOpt = "tabletop",
+    scene: Annotated[
+        str | None,
+        typer.Option(
+            "--scene",
+            "-s",
+            help="Scene name or .toml file (default: tabletop; over --backend, the lab's).",
+        ),
+    ] = None,
     robot: RobotOpt = None,
     task: Annotated[str | None, typer.Option(help="Score trials with this task's oracle.")] = None,
     agents: Annotated[
@@ -179,8 +248,29 @@ def run(
             help="Initial state after each reset (over the task's start): drawer=0.22, led=on.",
         ),
     ] = None,
-    segmenter: SegmenterOpt = SegmenterChoice.sim,
+    segmenter: Annotated[
+        SegmenterChoice | None,
+        typer.Option(
+            help="sim: the renderer's object ids (no real camera has them); geometric: no ids, "
+            "planes + clusters matched to the scene file's objects (default: sim; over "
+            "--backend always geometric)."
+        ),
+    ] = None,
     noise: NoiseOpt = None,
+    backend: Annotated[
+        str | None,
+        typer.Option(
+            help="Drive a real or lab arm over its protocol instead of the simulator: "
+            "cri://HOST:PORT (igus ReBeL; `mars lab serve`: cri://127.0.0.1:3921)."
+        ),
+    ] = None,
+    camera: Annotated[
+        str | None,
+        typer.Option(
+            help="With --backend: the RGB-D camera link, tcp://HOST:PORT "
+            "(`mars lab serve`: tcp://127.0.0.1:8765)."
+        ),
+    ] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Run MARS: the planner proposes skills, the executor runs them, the monitor judges and
@@ -194,7 +284,9 @@ def run(
 
     # every check before any work: a refused command leaves nothing on disk
     instruction = check_instruction(instruction)
-    sense = sensing(segmenter, noise)
+    if backend is not None or camera is not None:
+        _check_link_flags(backend, camera, segmenter, noise)
+    sense = sensing(segmenter or SegmenterChoice.sim, noise)
     choice = AgentChoice.from_flags(
         agents,
         planner,
@@ -212,11 +304,20 @@ def run(
     if mem_dir is not None:
         check_writable_dir(mem_dir, "--memory")
     config = LoopConfig(trials=trials, max_skills=max_skills, seed=seed)
-    with SimSession(scene, robot=robot, **sense.session_kwargs()) as session:
+    with _open_session(scene, robot, sense, backend, camera) as session:
         oracle = get_task(session.scene, task, session.robot.name) if task else None
-        if oracle is not None:
-            session.set_start(oracle)
-        _apply_initial(session, set_state or [])  # --set overrides the task's start
+        if isinstance(session, SimSession):
+            if oracle is not None:
+                session.set_start(oracle)
+            _apply_initial(session, set_state or [])  # --set overrides the task's start
+        else:
+            if oracle is not None and not session.has_lab:
+                raise MarsError(
+                    f"--task {task}: the camera server at {camera} has no lab extension to "
+                    "score with; run without --task"
+                )
+            if oracle is not None or set_state:
+                session.set_start(oracle, _parse_set(set_state or []))
         p, m, meter = choice.build(seed, trace)
         mem = None if mem_dir is None else SkillMemory(mem_dir)
         with Progress(transient=True, disable=as_json) as bar:
@@ -291,17 +392,6 @@ def _print_run(summary: dict[str, Any], out_dir: Path | None) -> None:
 
 
 @user_errors
-def report(
-    run_dir: Annotated[Path, typer.Argument(help="A folder written by `mars run --out`.")],
-    html_out: Annotated[Path | None, typer.Option("--html", help="Where to write.")] = None,
-) -> None:
-    """Write one self-contained HTML page of a run (timeline, images, skills, verdicts)."""
-    from mars_skills.report import write_report
-
-    out.print(f"report: {write_report(run_dir, html_out)}")
-
-
-@user_errors
 def eval_table2(
     trials: Annotated[int, typer.Option(min=1, help="Trials per (task, variant, seed).")] = 10,
     seeds: Annotated[str, typer.Option(help="Comma-separated base seeds (≥ 0).")] = "0,100,200",
@@ -311,7 +401,7 @@ def eval_table2(
     task: Annotated[
         list[str] | None, typer.Option(help="Only these tasks (task id or row name).")
     ] = None,
-    workers: Annotated[int, typer.Option(min=1, help="Worker processes.")] = 1,
+    workers: WorkersOpt = 1,
     max_skills: Annotated[int, typer.Option(min=1, help="Skill executions per trial.")] = 8,
     rename: Annotated[
         Path | None,
@@ -328,12 +418,15 @@ def eval_table2(
     ] = False,
     segmenter: SegmenterOpt = SegmenterChoice.sim,
     noise: NoiseOpt = None,
+    ray: RayOpt = None,
+    cache: CacheOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """The paper's Table II/III protocol: S_R and T_S per task and agent variant, each from an
     empty memory (offline agents: our figures, not the paper's)."""
     from mars_skills.eval import table2
     from mars_skills.eval.renamed import load_words
+    from mars_skills.eval.runner import make_runner
 
     names = tuple(v.strip() for v in variants.split(",") if v.strip())
     if not names:
@@ -343,6 +436,7 @@ def eval_table2(
         raise MarsError(f"unknown variant {bad[0]!r}; valid: {', '.join(table2.VARIANTS)}")
     seed_list = parse_seeds(seeds)
     sense = sensing(segmenter, noise)
+    make_runner(workers, ray=ray, cache_dir=cache)  # checks --ray before any work
     table2.check_tasks(task or [])
     try:
         words = None if rename is None else load_words(rename)
@@ -356,13 +450,17 @@ def eval_table2(
     if compare:
         if words is None:
             raise MarsError("--compare compares with renamed scenes: give --rename WORDS.json too")
-        diff = table2.compare(words, trials, seed_list, names, workers, max_skills, task, sense)
+        diff = table2.compare(
+            words, trials, seed_list, names, workers, max_skills, task, sense, ray, cache, True
+        )
         if as_json:
             print_json(diff)
         else:
             _print_table2_differences(diff)
         return
-    result = table2.run(trials, seed_list, names, workers, max_skills, task, words, sense)
+    result = table2.run(
+        trials, seed_list, names, workers, max_skills, task, words, sense, ray, cache, True
+    )
     if as_json:
         print_json(result)
         return

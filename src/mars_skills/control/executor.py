@@ -36,6 +36,7 @@ from mars_skills.control.report import (
     TerminationCheck,
 )
 from mars_skills.control.safety import (
+    EventKind,
     RuntimeMonitor,
     SafetyEvent,
     check_skill_limits,
@@ -472,7 +473,8 @@ class Executor:
             )
             fault = w.fault()
             if stop is None and fault is not None:
-                stop = SafetyEvent("joint_limit", fault, round(w.time_s - t0, 4))
+                kind: EventKind = "joint_limit" if fault.kind == "joint_limit" else "contact_force"
+                stop = SafetyEvent(kind, fault.reason, round(w.time_s - t0, 4))
             if stop is not None:
                 out.events.append(stop)
                 return end("safety_stop", stop.reason)

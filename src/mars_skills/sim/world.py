@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Hashable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -35,6 +36,9 @@ from mars_skills.sim.scene_spec import SceneSpec
 from mars_skills.sim.snapshot import ROBOT, ObjectState, WorldSnapshot
 from mars_skills.sim.suction import Seal, seal_test
 from mars_skills.types import VacuumMode
+
+if TYPE_CHECKING:
+    from mars_skills.backends.protocol import ArmFault
 
 FLOOR = "floor"
 _N_ARM = 6
@@ -304,7 +308,7 @@ class World:
         """The simulated arm takes joint torques as well as joint targets (OSC needs them)."""
         return True
 
-    def fault(self) -> str | None:
+    def fault(self) -> ArmFault | None:
         """None: the simulated joint controller reports nothing (the executor's runtime
         monitor sees the joints themselves)."""
         return None
