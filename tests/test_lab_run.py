@@ -240,9 +240,10 @@ def test_cri_arm_tracks_a_streamed_path_and_stops_inside_a_joint_limit(lab) -> N
         arm.step()
     with sim.lock:
         q_end = sim.world.joint_positions()
-    assert hi[0] - np.radians(2.0) < q_end[0] <= hi[0] + np.radians(0.2)  # stops 1.5° inside
+    assert hi[0] - np.radians(0.5) < q_end[0] <= hi[0] + np.radians(0.2)  # stops 0.2° inside
     fault = arm.fault()  # what the executor stops the skill with (a joint_limit safety stop)
-    assert fault is not None and fault.startswith("joint 1 at") and "held at its limit" in fault
+    assert fault is not None and fault.kind == "joint_limit"
+    assert fault.reason.startswith("joint 1 at") and "held at its limit" in fault.reason
     arm.hold_joints(q_end - np.r_[0.2, 0, 0, 0, 0, 0], np.zeros(6))  # back off: no fault
     assert arm.fault() is None
     client.close()

@@ -47,9 +47,11 @@ FOLLOWING_ERROR_RAD = np.radians(2.0)
 """Set-point minus actual joint beyond which the arm counts as held back (contact)."""
 LIMIT_MARGIN_RAD = np.radians(0.2)
 BRAKE_GAIN_PER_S = 10.0
-"""Near a joint limit the commanded speed is at most 10/s × (distance to limit − 1.5°): the
-arm slows to a stop 1.5° inside it: the servo overshoots by up to ~1° while the other joints
-move at full speed, and the runtime monitor stops at 0.5° beyond the limit."""
+"""Near a joint limit the commanded speed is at most 10/s × (distance to limit − 0.2°): the
+arm slows to a stop just inside it, as the simulated arm's joint meets its limit; held there
+while the motion asks past it, the arm reports a `fault()` (the simulated arm overshoots and
+its runtime monitor stops at 0.5° beyond). A wider margin parked joints short of where the
+simulated arm goes, so skills timed out instead of stopping."""
 CONTACT_HOLD_S = 0.1
 """A following error beyond FOLLOWING_ERROR_RAD this long is a contact `fault()`."""
 LIMIT_HOLD_S = 1.0
