@@ -11,6 +11,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -240,10 +241,39 @@ def test_cri_arm_tracks_a_streamed_path_and_stops_inside_a_joint_limit(lab) -> N
         arm.step()
     with sim.lock:
         q_end = sim.world.joint_positions()
-    assert hi[0] - np.radians(0.5) < q_end[0] <= hi[0] + np.radians(0.2)  # stops 0.2° inside
-    fault = arm.fault()  # what the executor stops the skill with (a joint_limit safety stop)
-    assert fault is not None and fault.kind == "joint_limit"
-    assert fault.reason.startswith("joint 1 at") and "held at its limit" in fault.reason
-    arm.hold_joints(q_end - np.r_[0.2, 0, 0, 0, 0, 0], np.zeros(6))  # back off: no fault
-    assert arm.fault() is None
+    assert hi[0] - np.radians(2.0) < q_end[0] <= hi[0] + np.radians(0.2)  # stops 1.5° inside
+    assert arm.fault() is None  # a joint at its limit is no contact
+    client.close()
+
+
+def test_cri_arm_reports_a_contact_when_held_back_from_its_set_point(lab) -> None:
+    from mars_skills.backends.cri.client import CRIClient
+    from mars_skills.backends.cri_arm import CRIArm
+
+    sim, _ = lab
+    client = CRIClient("127.0.0.1", sim.port, alive_rate_hz=50.0)
+    client.connect()
+    assert client.take_control().ok
+    arm = CRIArm(client, sim.world.robot, sim.world.T_world_base)
+    q0 = arm.joint_positions()
+    t0 = arm.time_s
+    while arm.time_s - t0 < 1.0:
+        arm.hold_joints(q0, np.zeros(6))
+        arm.step()
+    assert arm.fault() is None  # holding still: no following error
+    status = sim.controller.status
+
+    def held_back():  # the controller reports its set-point 5° ahead of the arm on A5
+        s = status()
+        ahead = list(s.joints_setpoint_deg)
+        ahead[4] = s.joints_actual_deg[4] + 5.0
+        return replace(s, joints_setpoint_deg=tuple(ahead))
+
+    sim.controller.status = held_back  # type: ignore[method-assign]
+    deadline = arm.time_s + 1.0
+    fault = None
+    while fault is None and arm.time_s < deadline:
+        time.sleep(0.02)
+        fault = arm.fault()
+    assert fault is not None and fault.kind == "contact" and "axis A5" in fault.reason
     client.close()

@@ -45,17 +45,16 @@ STATUS_LATENCY_S = 0.01
 or a lab LAN; the keep-alive carries a jog value up to one keep-alive period late)."""
 FOLLOWING_ERROR_RAD = np.radians(2.0)
 """Set-point minus actual joint beyond which the arm counts as held back (contact)."""
-LIMIT_MARGIN_RAD = np.radians(0.2)
+LIMIT_MARGIN_RAD = np.radians(1.5)
 BRAKE_GAIN_PER_S = 10.0
-"""Near a joint limit the commanded speed is at most 10/s × (distance to limit − 0.2°): the
-arm slows to a stop just inside it, as the simulated arm's joint meets its limit; held there
-while the motion asks past it, the arm reports a `fault()` (the simulated arm overshoots and
-its runtime monitor stops at 0.5° beyond). A wider margin parked joints short of where the
-simulated arm goes, so skills timed out instead of stopping."""
+"""Near a joint limit the commanded speed is at most 10/s × (distance to limit − 1.5°): the
+arm slows to a stop 1.5° inside it: the servo overshoots by up to ~1° while the other joints
+move at full speed, and the runtime monitor stops at 0.5° beyond the limit. (Tried: a 0.2°
+margin with a fault after a joint was held at its limit for 1 s while the motion asked past
+it: the lab's ReBeL cup went from 7 to 0 of 10 — the simulated arm's IK leans on limits
+briefly and goes on.)"""
 CONTACT_HOLD_S = 0.1
 """A following error beyond FOLLOWING_ERROR_RAD this long is a contact `fault()`."""
-LIMIT_HOLD_S = 1.0
-"""A joint held at its limit this long while the motion asks past it is a `fault()`."""
 TRACKING_GAIN_PER_S = 8.0
 """k_p of the set-point tracking (1/s): a 1 mm lag adds 8 mm/s to the feed-forward."""
 
@@ -87,9 +86,7 @@ class CRIArm:
         self._qd_cmd = np.zeros(6)
         self._sent: deque[tuple[float, np.ndarray]] = deque(maxlen=256)  # (monotonic s, qd)
         self._vacuum_on = False
-        self._pressed_since: float | None = None
         self._held_back_since: float | None = None
-        self._fault: str | None = None
         self._t0 = time.monotonic()
         self._next_tick = self._t0
 
@@ -159,9 +156,7 @@ class CRIArm:
             # brake toward a joint limit so the servo's overshoot stays inside it
             room_lo = np.maximum(q_now - (self._q_lo + LIMIT_MARGIN_RAD), 0.0)
             room_hi = np.maximum((self._q_hi - LIMIT_MARGIN_RAD) - q_now, 0.0)
-            held = np.clip(qd, -BRAKE_GAIN_PER_S * room_lo, BRAKE_GAIN_PER_S * room_hi)
-            self._note_limit(q_now, qd, held)
-            qd = held
+            qd = np.clip(qd, -BRAKE_GAIN_PER_S * room_lo, BRAKE_GAIN_PER_S * room_hi)
             qd = np.clip(qd, -self._qd_max, self._qd_max)
         self._qd_cmd = qd
         self._sent.append((time.monotonic(), qd.copy()))
@@ -206,12 +201,9 @@ class CRIArm:
         )
 
     def fault(self) -> ArmFault | None:
-        """A joint held at its limit for LIMIT_HOLD_S while the motion asks past it (what the
-        controller's KINSTATE 13/14 says when a jog reaches a limit); or the arm held back
-        from its set-point by more than FOLLOWING_ERROR_RAD for CONTACT_HOLD_S (a contact:
-        the ReBeL has no force sensor, its following error is the evidence); else None."""
-        if self._fault is not None:
-            return ArmFault("joint_limit", self._fault)
+        """The arm held back from its set-point by more than FOLLOWING_ERROR_RAD for
+        CONTACT_HOLD_S: a contact (the ReBeL has no force sensor; its following error is the
+        evidence); else None."""
         status = self._status()
         q = np.array(cri_deg_to_q_rad(status.joints_actual_deg[:6]))
         q_set = np.array(cri_deg_to_q_rad(status.joints_setpoint_deg[:6]))
@@ -229,25 +221,6 @@ class CRIArm:
             f"contact: the arm is held back {np.degrees(lag[axis]):.1f}° from its set-point "
             f"(axis A{axis + 1}), pushing against something",
         )
-
-    def _note_limit(self, q_now: np.ndarray, wanted: np.ndarray, held: np.ndarray) -> None:
-        near = (self._q_hi - q_now < 2 * LIMIT_MARGIN_RAD) | (
-            q_now - self._q_lo < 2 * LIMIT_MARGIN_RAD
-        )
-        cut = np.abs(wanted - held) > np.radians(1.0)  # the brake takes > 1°/s off the motion
-        pressed = [int(j) for j in np.flatnonzero(cut & near)]
-        now = time.monotonic()
-        if not pressed:
-            self._pressed_since, self._fault = None, None
-            return
-        self._pressed_since = self._pressed_since or now
-        if now - self._pressed_since >= LIMIT_HOLD_S:
-            j = pressed[0]
-            limit = self._q_hi[j] if wanted[j] > 0 else self._q_lo[j]
-            self._fault = (
-                f"joint {j + 1} at {np.degrees(q_now[j]):.1f}° is held at its limit "
-                f"{np.degrees(limit):.0f}° while the motion asks past it"
-            )
 
     def _commanded_since(self, t0: float) -> np.ndarray:
         """∫ commanded joint velocity dt from monotonic time `t0` to now (rad)."""
