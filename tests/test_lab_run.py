@@ -211,7 +211,9 @@ def test_bench_cri_short_soak_keeps_the_keepalive() -> None:
     assert 0 < figures["round_trip_ms"]["median"] <= figures["round_trip_ms"]["p99"]
 
 
-def test_cri_arm_tracks_a_streamed_path_and_stops_inside_a_joint_limit(lab) -> None:
+@pytest.fixture
+def cri_arm(lab):
+    """A CRIArm holding active control of the in-process lab's ReBeL; closed afterwards."""
     from mars_skills.backends.cri.client import CRIClient
     from mars_skills.backends.cri_arm import CRIArm
 
@@ -219,7 +221,13 @@ def test_cri_arm_tracks_a_streamed_path_and_stops_inside_a_joint_limit(lab) -> N
     client = CRIClient("127.0.0.1", sim.port, alive_rate_hz=50.0)
     client.connect()
     assert client.take_control().ok
-    arm = CRIArm(client, sim.world.robot, sim.world.T_world_base)
+    yield CRIArm(client, sim.world.robot, sim.world.T_world_base)
+    client.close()
+
+
+def test_cri_arm_tracks_a_streamed_path_and_stops_inside_a_joint_limit(lab, cri_arm) -> None:
+    sim, _ = lab
+    arm = cri_arm
     q0 = arm.joint_positions()
     errors = []
     t0 = arm.time_s
@@ -243,18 +251,11 @@ def test_cri_arm_tracks_a_streamed_path_and_stops_inside_a_joint_limit(lab) -> N
         q_end = sim.world.joint_positions()
     assert hi[0] - np.radians(2.0) < q_end[0] <= hi[0] + np.radians(0.2)  # stops 1.5° inside
     assert arm.fault() is None  # a joint at its limit is no contact
-    client.close()
 
 
-def test_cri_arm_reports_a_contact_when_held_back_from_its_set_point(lab) -> None:
-    from mars_skills.backends.cri.client import CRIClient
-    from mars_skills.backends.cri_arm import CRIArm
-
+def test_cri_arm_reports_a_contact_when_held_back_from_its_set_point(lab, cri_arm) -> None:
     sim, _ = lab
-    client = CRIClient("127.0.0.1", sim.port, alive_rate_hz=50.0)
-    client.connect()
-    assert client.take_control().ok
-    arm = CRIArm(client, sim.world.robot, sim.world.T_world_base)
+    arm = cri_arm
     q0 = arm.joint_positions()
     t0 = arm.time_s
     while arm.time_s - t0 < 1.0:
@@ -276,4 +277,3 @@ def test_cri_arm_reports_a_contact_when_held_back_from_its_set_point(lab) -> Non
         time.sleep(0.02)
         fault = arm.fault()
     assert fault is not None and fault.kind == "contact" and "axis A5" in fault.reason
-    client.close()

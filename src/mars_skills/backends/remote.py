@@ -116,8 +116,6 @@ class RemoteBackend:
         self.ask = ask
         self.start_task: str | None = None
         self.overrides: dict[str, float | bool] = {}
-        self.link_events: list[str] = []
-        """Every link loss and reconnect, with the time (for the trace)."""
 
     # ------------------------------------------------------------------ the Backend protocol
     @property
@@ -181,8 +179,6 @@ class RemoteBackend:
         for skill in steps:
             report = self.executor.run(skill)
             reports.append(report)
-            if report.status == "link_lost":
-                self.link_events.append(f"{time.time():.3f} lost: {report.reason}")
             if not step_succeeded(skill, report):
                 break
         return reports
@@ -274,7 +270,6 @@ class RemoteBackend:
             try:
                 self.client.close()
                 self._take_control()
-                self.link_events.append(f"{time.time():.3f} reconnected")
                 return
             except LinkLost as e:
                 why = str(e)
