@@ -2,15 +2,22 @@
 
 from __future__ import annotations
 
+import os
 from collections import Counter
 
+import numpy as np
 import pytest
 
 from mars_skills.eval.calvin_chains import (
     CATEGORIES,
+    _chains_for_state,
     chains,
+    chains_document,
+    chains_file,
     fnv1_32,
+    generate,
     initial_states,
+    load_chains,
     next_states,
     start_scene,
     valid_chain,
@@ -109,3 +116,50 @@ def test_start_scene_is_seeded_by_the_state(generated):
     assert all(67.5 <= y * 180 / 3.141592653589793 <= 112.5 for y in a.yaw_rad.values())
     swapped = {start_scene(s).slots_swapped for s in initial_states()}
     assert swapped == {True, False}  # the seeded shuffle does swap the table slots
+
+
+def test_the_shipped_chains_round_trip(generated):
+    assert chains_file().is_file()
+    assert chains_document(generated) == chains_file().read_text(encoding="utf-8")
+    assert load_chains(chains_document(generated[:7])) == generated[:7]
+
+
+def test_the_shipped_chains_are_the_generators_for_some_states(generated):
+    """The generator's draws for a few start states, found in the shipped file where
+    `generate`'s seeded shuffle put them (the whole file: the slow test below)."""
+    states = initial_states()
+    per_state = [len(p) for p in np.array_split(np.arange(1000), len(states))]
+    order = list(range(1000))
+    np.random.RandomState(0).shuffle(order)
+    in_draw_order = [None] * 1000
+    for position, drawn in enumerate(order):
+        in_draw_order[drawn] = generated[position]
+    starts = np.cumsum([0, *per_state])
+    for index in (0, 1, 37, 191):
+        want = _chains_for_state(states[index], per_state[index], index)
+        got = in_draw_order[starts[index] : starts[index + 1]]
+        assert [c.state_index for c in got] == [index] * per_state[index]
+        assert [c.tasks for c in got] == want
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(
+    not os.environ.get("MARS_SLOW_TESTS"), reason="minutes: set MARS_SLOW_TESTS=1 to run"
+)
+def test_regenerating_gives_the_shipped_file():
+    assert chains_document(generate(1000)) == chains_file().read_text(encoding="utf-8")
+
+
+def test_the_1000_chains_are_read_not_drawn(monkeypatch, generated):
+    """What every process (a spawned worker, a Ray task) gets: the file, with no draw."""
+    import mars_skills.eval.calvin_chains as cc
+
+    def no_draw(count: int) -> None:
+        raise AssertionError(f"drew {count} chains instead of reading the shipped file")
+
+    monkeypatch.setattr(cc, "generate", no_draw)
+    cc._chains.cache_clear()
+    try:
+        assert chains() == generated
+    finally:
+        cc._chains.cache_clear()

@@ -119,3 +119,38 @@ def test_memory_counts_a_skill_once_per_trial(calvin: SimSession, tmp_path) -> N
     )
     (record,) = memory.list().records
     assert record.stats.attempts == 2 and record.stats.successes == 2  # 2 trials, 6 verdicts
+
+
+class Watching:
+    """The offline agents, noting whether each call got a picture."""
+
+    def __init__(self) -> None:
+        self.planner, self.monitor = OfflinePlanner(), OfflineMonitor(seed=0)
+        self.pictures: list[bool] = []
+
+    def propose(self, ctx):  # type: ignore[no-untyped-def]
+        self.pictures.append(ctx.image_rgb is not None)
+        return self.planner.propose(ctx)
+
+    def evaluate(self, ctx: MonitorContext) -> Verdict:
+        self.pictures += [ctx.image_before is not None, ctx.image_after is not None]
+        return self.monitor.evaluate(ctx)
+
+
+def test_without_images_the_agents_get_none_and_the_run_is_the_same(calvin: SimSession) -> None:
+    runs = []
+    for images in (True, False):
+        agents = Watching()
+        result = run_loop(
+            calvin,
+            "open the drawer",
+            agents,
+            agents,
+            LoopConfig(trials=1, max_skills=2, seed=0, images=images),
+            task=get_task("calvin", "open_drawer"),
+        )
+        assert agents.pictures and set(agents.pictures) == {images}
+        runs.append({k: v for k, v in result.summary().items() if "wall_s" not in k})
+        for trial in runs[-1]["per_trial"]:
+            del trial["wall_s"]
+    assert runs[0] == runs[1]

@@ -25,6 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from mars_skills.agents.protocol import (
     HistoryEntry,
     Monitor,
@@ -54,6 +56,8 @@ class LoopConfig:
     retrieve_k: int = 5
     reset: bool = True  # False: each trial starts from the scene as the last one left it
     # (an LH-MTLC chain's subtasks); a monitor's reset request then ends the trial instead
+    images: bool = True  # False: no camera picture for the agents or the trace (rule-based
+    # agents read only the scene graph; a picture costs a render pass)
 
 
 @dataclass
@@ -171,6 +175,11 @@ def _retrieve(
     ]
 
 
+def _image(session: Backend, config: LoopConfig) -> np.ndarray | None:
+    """The agents' picture of the scene now, or None when `config.images` is off."""
+    return session.image() if config.images else None
+
+
 def run_loop(
     session: Backend,
     instruction: str,
@@ -207,7 +216,7 @@ def run_loop(
         counted: set[str] = set()  # memory records whose outcome this trial has counted
         try:
             graph = first = session.graph()
-            image = session.image()
+            image = _image(session, config)
             trace.event("trial_start", k, 0, seed=seed, instruction=instruction)
             for step in range(config.max_skills):
                 if progress is not None:
@@ -244,7 +253,7 @@ def run_loop(
                 if report.status == "link_lost":  # no verdict, nothing remembered
                     raise LinkLost(report.reason)
                 after = session.graph()
-                image_after = session.image()
+                image_after = _image(session, config)
                 trace.image(k, step, "after", image_after)
                 trace.graph(k, step, "after", after)
                 verdict = _judge(
@@ -300,7 +309,7 @@ def run_loop(
                     # start the next attempt from the home posture, not from where this one stopped
                     session.home()
                     after = session.graph()
-                    image_after = session.image()
+                    image_after = _image(session, config)
                     trace.event("home", k, step)
                 graph, image = after, image_after
                 if verdict.reset and not config.reset:
@@ -311,7 +320,7 @@ def run_loop(
                     tr.resets += 1
                     session.reset(seed)
                     graph = first = session.graph()
-                    image = session.image()
+                    image = _image(session, config)
                     trace.event("reset", k, step, reason=verdict.feedback)
             else:
                 tr.stop_reason = f"skill budget of {config.max_skills} used"

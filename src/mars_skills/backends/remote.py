@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -290,8 +291,8 @@ class RemoteBackend:
 def _base_pose(scene: SceneSpec, robot: str) -> np.ndarray:
     """(4, 4) T_world_base from the scene file's placement of `robot` (position, yaw)."""
     place = scene.robot.placement(robot)
-    yaw = np.radians(place.yaw_deg)
+    c, s = math.cos(math.radians(place.yaw_deg)), math.sin(math.radians(place.yaw_deg))
     T = np.eye(4)
-    T[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0, 0, 1]]
+    T[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     T[:3, 3] = place.pos
     return T

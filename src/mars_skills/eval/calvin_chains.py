@@ -12,15 +12,22 @@ Then a start state becomes a physical scene (§2.4): door and drawer joint value
 the blocks in two table slots or the two cabinet compartments, with the slot order and the
 blocks' yaws drawn from a numpy seed equal to the FNV-1 32-bit hash of `str(state.values())`,
 so every chain from one symbolic state starts from the same scene. Pure Python and numpy.
+
+Drawing the 1000 chains takes minutes (the generator rejects millions of draws), so they ship
+with the package, drawn once by `generate(1000)`: `data/calvin_chains_1000.json`, which
+`chains()` reads (`write_chains_file` rewrites it; a test checks the two agree).
 """
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping
+import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache
-from typing import Literal
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 
@@ -209,8 +216,8 @@ class Chain:
     tasks: tuple[str, ...]
 
 
-@cache
-def _generate(count: int) -> tuple[Chain, ...]:
+def generate(count: int) -> tuple[Chain, ...]:
+    """Draw `count` chains with CALVIN's generator (minutes for 1000; `chains` reads them)."""
     states = initial_states()
     per_state = [len(part) for part in np.array_split(np.arange(count), len(states))]
     pairs = [
@@ -223,9 +230,56 @@ def _generate(count: int) -> tuple[Chain, ...]:
     return tuple(pairs[i] for i in order)
 
 
+SHIPPED_COUNT = 1000
+_SCHEMA_VERSION = 1
+_KIND = "calvin_chains"
+
+
+def chains_file() -> Path:
+    """The shipped file of the generator's 1000 chains (package data)."""
+    return Path(str(resources.files("mars_skills.eval") / "data" / "calvin_chains_1000.json"))
+
+
+def chains_document(drawn: Sequence[Chain]) -> str:
+    """The JSON text of `drawn`: one chain a line, [start state index, [five tasks]]."""
+    lines = ",\n".join(json.dumps([c.state_index, list(c.tasks)]) for c in drawn)
+    head = json.dumps({"schema_version": _SCHEMA_VERSION, "kind": _KIND, "count": len(drawn)})
+    return head[:-1] + ', "chains": [\n' + lines + "\n]}\n"
+
+
+def write_chains_file(path: Path | None = None) -> Path:
+    """Draw the 1000 chains again (`generate`) and write them to `path` (default: the
+    shipped file)."""
+    path = path or chains_file()
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(chains_document(generate(SHIPPED_COUNT)), encoding="utf-8")
+    tmp.replace(path)
+    return path
+
+
+def load_chains(text: str) -> tuple[Chain, ...]:
+    """The chains of a `chains_document` text (start states from `initial_states()`)."""
+    doc: dict[str, Any] = json.loads(text)
+    if doc.get("kind") != _KIND or doc.get("schema_version") != _SCHEMA_VERSION:
+        raise ValueError(f"not a {_KIND} document of schema version {_SCHEMA_VERSION}")
+    states = initial_states()
+    out = tuple(Chain(int(i), states[int(i)], tuple(tasks)) for i, tasks in doc["chains"])
+    if len(out) != doc["count"]:
+        raise ValueError(f"expected {doc['count']} chains, found {len(out)}")
+    return out
+
+
+@cache
+def _chains(count: int) -> tuple[Chain, ...]:
+    if count == SHIPPED_COUNT:
+        return load_chains(chains_file().read_text(encoding="utf-8"))
+    return generate(count)
+
+
 def chains(count: int = 1000) -> tuple[Chain, ...]:
-    """CALVIN's `count` evaluation chains, in CALVIN's order (cached)."""
-    return _generate(count)
+    """CALVIN's `count` evaluation chains, in CALVIN's order (cached): the shipped file for
+    1000, else drawn by `generate` (minutes)."""
+    return _chains(count)
 
 
 # ---------------------------------------------------------------------------------------------

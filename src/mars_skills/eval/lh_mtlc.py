@@ -252,7 +252,8 @@ def _run_sequence(
             text,
             planner,
             monitor,
-            LoopConfig(trials=1, max_skills=max_skills, seed=seed, reset=False),
+            # the offline agents read the scene graph only: no pictures to render
+            LoopConfig(trials=1, max_skills=max_skills, seed=seed, reset=False, images=False),
             task=tasks[name],
             memory=memory,
         )

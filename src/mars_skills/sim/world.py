@@ -145,6 +145,9 @@ class World:
         self.geom_object = geom_obj
         self._contact_names = (*self.object_names, ROBOT)
         self._driver_qadr = [m.jnt_qposadr[self._joint[i.driver]] for i in self.scene.indicators]
+        self._driver_adr = np.array(self._driver_qadr, dtype=np.intp)
+        self._driver_threshold = np.array([i.threshold for i in self.scene.indicators], float)
+        self._steady: list[bool] | None = None  # see `_sync_indicators`
         self._roots = {n: self.scene.root_of(n) for n in self.object_names}
         self._obj_geoms = {
             n: np.flatnonzero((geom_obj == i) & (m.geom_contype > 0))
@@ -171,6 +174,9 @@ class World:
         self._tcp_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/tcp")
         self._kp = _HOLD_KP_PER_NM * self.torque_max_nm
         self._kd_per_sqrt_m = 2.0 * _HOLD_ZETA * np.sqrt(self._kp)
+        self._neg_torque_max_nm = -self.torque_max_nm
+        self._dt_s = float(m.opt.timestep)
+        self._buf_a, self._buf_b, self._buf_c = np.zeros(_N_ARM), np.zeros(_N_ARM), np.zeros(_N_ARM)
         self._arm_q, self._arm_v, self._arm_u = (
             _as_slice(self._arm_qadr),
             _as_slice(self._arm_vadr),
@@ -359,15 +365,20 @@ class World:
         else:
             # runs every physics step: slices, not index arrays, and no np.clip (each costs
             # more than the arithmetic)
+            # and into preallocated buffers, in the same order of operations as
+            # tau = min(max(kp (q* - q) + kd (qd* - qd) + bias, -tau_max), tau_max)
             d = self.data
-            q, qd = d.qpos[self._arm_q], d.qvel[self._arm_v]
-            m_diag = d.M[self._arm_mdiag]  # joint-space inertia seen by each joint
-            kd = self._kd_per_sqrt_m * np.sqrt(m_diag)  # 2 ζ √(kp m)
-            tau = (
-                self._kp * (self._q_hold - q) + kd * (self._qd_hold - qd) + d.qfrc_bias[self._arm_v]
-            )
-            self._q_hold += self._qd_hold * self.model.opt.timestep
-            tau = np.minimum(np.maximum(tau, -self.torque_max_nm), self.torque_max_nm)
+            a, b = self._buf_a, self._buf_b
+            np.subtract(self._q_hold, d.qpos[self._arm_q], out=a)
+            np.multiply(self._kp, a, out=a)
+            np.sqrt(d.M[self._arm_mdiag], out=b)  # joint-space inertia seen by each joint
+            np.multiply(self._kd_per_sqrt_m, b, out=b)  # kd = 2 ζ √(kp m)
+            b *= np.subtract(self._qd_hold, d.qvel[self._arm_v], out=self._buf_c)
+            a += b
+            a += d.qfrc_bias[self._arm_v]
+            self._q_hold += np.multiply(self._qd_hold, self._dt_s, out=b)
+            np.maximum(a, self._neg_torque_max_nm, out=a)
+            tau = np.minimum(a, self.torque_max_nm, out=a)
         self.data.ctrl[self._arm_u] = tau
 
     def joint_positions(self) -> np.ndarray:
@@ -626,6 +637,13 @@ class World:
 
     def _sync_indicators(self, initial: bool = False) -> None:
         qpos = self.data.qpos
+        # this runs every physics step: while no driver crosses its threshold nothing can
+        # change (a level light already shows its driver), so skip the full pass
+        steady = self._steady
+        if not initial and steady is not None:
+            pressed = (qpos[self._driver_adr] > self._driver_threshold).tolist()
+            if pressed == steady:
+                return
         for ind, adr in zip(self.scene.indicators, self._driver_qadr, strict=True):
             pressed = bool(qpos[adr] > ind.threshold)
             was = self._driver_pressed.get(ind.name, pressed)
@@ -639,6 +657,15 @@ class World:
             if initial or self._indicator_on[ind.name] != on_before:
                 rgba = ind.on_rgba if self._indicator_on[ind.name] else ind.off_rgba
                 self.model.geom_rgba[self._vis_geoms[ind.object]] = rgba
+        # the drivers' pressed states this pass left, when a pass with the same ones would
+        # change nothing (every level light equals its driver's state)
+        steady = [self._driver_pressed[ind.name] for ind in self.scene.indicators]
+        levels_agree = all(
+            self._indicator_on[ind.name] == pressed
+            for ind, pressed in zip(self.scene.indicators, steady, strict=True)
+            if ind.mode == "level"
+        )
+        self._steady = steady if levels_agree else None
 
     # ------------------------------------------------------------------ ground truth
     def contacts(self) -> frozenset[frozenset[str]]:
