@@ -39,6 +39,7 @@ from mars_skills.scene.geometry import (
     rest_pose,
 )
 from mars_skills.scene.graph import ArticulationKind, ArticulationState, LightState
+from mars_skills.scene.lifting import median_rows
 from mars_skills.scene.relation import StatePredicate
 from mars_skills.sim.scene_spec import IndicatorSpec, JointSpec, SceneSpec
 
@@ -269,7 +270,7 @@ def estimate_articulation(
         step_v /= 5
     value = min(max(best, lo), hi)
     p_obj = _points_at(part, p_rest, np.array([value]))[0]
-    residual = float(np.median(part.shapes.distance(p_obj)))
+    residual = float(median_rows(part.shapes.distance(p_obj)))
     return part.state(value, residual, len(points_m))
 
 
@@ -308,7 +309,7 @@ def estimate_light(model: LightModel, rgb: np.ndarray) -> LightState | None:
     """
     if len(rgb) < MIN_POINTS:
         return None
-    obs = np.median(rgb.astype(float), axis=0) / 255.0
+    obs = median_rows(rgb.astype(float)) / 255.0
     if _angle(model.on_rgb, model.off_rgb) < SAME_HUE_RAD:
         b_on, b_off = float(np.linalg.norm(model.on_rgb)), float(np.linalg.norm(model.off_rgb))
         mid, b_obs = 0.8 * (b_on + b_off) / 2, float(np.linalg.norm(obs))

@@ -116,7 +116,7 @@ def min_area_yaw(xy: np.ndarray) -> float:
             d = hull[1] - hull[0]
             return math.atan2(d[1], d[0])
         return 0.0
-    edges = np.roll(hull, -1, axis=0) - hull
+    edges = _next(hull) - hull
     angles = np.mod(np.arctan2(edges[:, 1], edges[:, 0]), _QUARTER)
     c, s = np.cos(angles), np.sin(angles)
     u = hull[None, :, 0] * c[:, None] + hull[None, :, 1] * s[:, None]
@@ -132,7 +132,9 @@ def fit_yaw_box(points_m: np.ndarray, yaw_rad: float | None = None, trim: int = 
     pts = np.asarray(points_m, dtype=float)
     yaw = min_area_yaw(pts[:, :2]) if yaw_rad is None else yaw_rad
     c, s = math.cos(yaw), math.sin(yaw)
-    uvz = np.c_[pts[:, 0] * c + pts[:, 1] * s, -pts[:, 0] * s + pts[:, 1] * c, pts[:, 2]]
+    uvz = np.stack(
+        (pts[:, 0] * c + pts[:, 1] * s, -pts[:, 0] * s + pts[:, 1] * c, pts[:, 2]), axis=1
+    )
     if trim > 0 and len(uvz) > 20 * trim:
         part = np.partition(uvz, (trim, len(uvz) - 1 - trim), axis=0)
         lo, hi = part[trim], part[len(uvz) - 1 - trim]
@@ -148,28 +150,38 @@ def polygon_area(poly: np.ndarray) -> float:
     if len(poly) < 3:
         return 0.0
     x, y = poly[:, 0], poly[:, 1]
-    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2)
+    return float(abs(np.dot(x, _next(y)) - np.dot(y, _next(x))) / 2)
+
+
+def _next(a: np.ndarray) -> np.ndarray:
+    """Each row's successor, cyclically: `np.roll(a, -1, axis=0)` without its overhead."""
+    return np.concatenate((a[1:], a[:1]))
 
 
 def clip_convex(subject: np.ndarray, clip: np.ndarray) -> np.ndarray:
-    """Intersection (K, 2) of two convex counter-clockwise polygons (Sutherland-Hodgman)."""
-    out = list(subject)
-    n = len(clip)
+    """Intersection (K, 2) of two convex counter-clockwise polygons (Sutherland-Hodgman).
+    In plain floats: the same IEEE operations numpy does on the 2-vectors, without its
+    per-call cost."""
+    out = [(float(p[0]), float(p[1])) for p in subject.tolist()]
+    corners = [(float(c[0]), float(c[1])) for c in clip.tolist()]
+    n = len(corners)
     for i in range(n):
-        a, b = clip[i], clip[(i + 1) % n]
-        edge = b - a
+        (ax, ay), (bx, by) = corners[i], corners[(i + 1) % n]
+        ex, ey = bx - ax, by - ay
         inp, out = out, []
         if not inp:
             break
-        side = [edge[0] * (p[1] - a[1]) - edge[1] * (p[0] - a[0]) for p in inp]
+        side = [ex * (p[1] - ay) - ey * (p[0] - ax) for p in inp]
         for j, p in enumerate(inp):
             q, sp, sq = inp[j - 1], side[j], side[j - 1]
             if sp >= 0:
                 if sq < 0:
-                    out.append(q + (p - q) * (sq / (sq - sp)))
+                    t = sq / (sq - sp)
+                    out.append((q[0] + (p[0] - q[0]) * t, q[1] + (p[1] - q[1]) * t))
                 out.append(p)
             elif sq >= 0:
-                out.append(q + (p - q) * (sq / (sq - sp)))
+                t = sq / (sq - sp)
+                out.append((q[0] + (p[0] - q[0]) * t, q[1] + (p[1] - q[1]) * t))
     return np.array(out) if out else np.zeros((0, 2))
 
 
@@ -201,17 +213,20 @@ def footprint_gap_m(a: YawBox, b: YawBox) -> float:
     pa, pb = a.footprint(), b.footprint()
     if footprint_overlap_m2(a, b) > 0:
         return 0.0
-    d1 = _point_segment_m(pa, pb, np.roll(pb, -1, axis=0)).min()
-    d2 = _point_segment_m(pb, pa, np.roll(pa, -1, axis=0)).min()
+    d1 = _point_segment_m(pa, pb, _next(pb)).min()
+    d2 = _point_segment_m(pb, pa, _next(pa)).min()
     return float(min(d1, d2))
 
 
 def aabb_distance_m(p_m: np.ndarray, aabbs: np.ndarray) -> np.ndarray:
-    """(P, B) distances from points (P, 3) to axis-aligned boxes (B, 2, 3); 0 inside."""
+    """(P, B) distances from points (P, 3) to axis-aligned boxes (B, 2, 3); 0 inside.
+    The norm by component, as `np.linalg.norm` sums them (a reduction over a size-3 axis
+    is slow)."""
     d = np.maximum(aabbs[None, :, 0] - p_m[:, None], 0.0) + np.maximum(
         p_m[:, None] - aabbs[None, :, 1], 0.0
     )
-    return np.asarray(np.linalg.norm(d, axis=2))
+    d *= d
+    return np.asarray(np.sqrt(d[..., 0] + d[..., 1] + d[..., 2]))
 
 
 def union_aabb(aabbs: Sequence[np.ndarray]) -> np.ndarray:
@@ -237,16 +252,17 @@ def fit_model_box(
     (or from `top_m` where the caller has a better estimate, e.g. `robust_top` under noise).
     """
     obs = fit_yaw_box(points_m)
-    ext = np.asarray(extents_m, dtype=float)
-    best: tuple[float, np.ndarray] = (math.inf, ext)
+    ext = np.asarray(extents_m, dtype=float).tolist()
+    seen = obs.extents_m.tolist()
+    best: tuple[float, list[float]] = (math.inf, ext)
     for up, penalty in ((2, 0.0), (0, 0.002), (1, 0.002)):
         a, b = (k for k in (0, 1, 2) if k != up)
         for hx, hy in ((a, b), (b, a)):
-            L = np.array([ext[hx], ext[hy], ext[up]])
-            cost = float(np.maximum(obs.extents_m - L - tol_m, 0.0).sum()) + penalty
+            sides = [ext[hx], ext[hy], ext[up]]
+            cost = _overshoot_m(seen, sides, tol_m) + penalty
             if cost < best[0]:
-                best = (cost, L)
-    cost, L = best
+                best = (cost, sides)
+    cost, L = best[0], np.array(best[1])
     if cost > 0.02:
         return None
     R = obs.R_world_box
@@ -261,6 +277,16 @@ def fit_model_box(
     center = obs.center_m + R @ shift
     center[2] = (obs.top_m if top_m is None else top_m) - L[2] / 2
     return canonical(center, L, obs.yaw_rad)
+
+
+def _overshoot_m(seen_m: list[float], model_m: list[float], tol_m: float) -> float:
+    """How far (m, summed over the axes) observed side lengths exceed a model's plus `tol_m`:
+    `np.maximum(seen - model - tol, 0).sum()` in plain floats (3 sides: numpy's per-call cost
+    dominates; the same IEEE operations in the same order)."""
+    total = 0.0
+    for s, m in zip(seen_m, model_m, strict=True):
+        total += max(s - m - tol_m, 0.0)
+    return total
 
 
 def robust_top(z_m: np.ndarray, noise_m: float) -> float:

@@ -89,21 +89,30 @@ class GeomShapes:
     def distance(self, p_object_m: np.ndarray) -> np.ndarray:
         """(N,) unsigned distance of points (N, 3), in the object frame, to the nearest geom
         surface (exact for boxes, spheres and cylinders)."""
-        return np.asarray(self._per_geom(p_object_m)[0].min(axis=1))
+        dist = self._per_geom(p_object_m)[0]
+        return dist[:, 0] if dist.shape[1] == 1 else np.asarray(dist.min(axis=1))
 
     def surface(
         self, p_object_m: np.ndarray, within_m: float | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """((N,) unsigned distance, (N, 3) outward unit normal of the nearest surface), both
-        in the object frame, for points (N, 3) in the object frame. With `within_m`, normals
-        are computed only for points nearer than that; the others get a zero normal (a
-        caller that truncates distances there does not need them)."""
+        in the object frame, for points (N, 3) in the object frame. With `within_m`, points
+        not nearer than that get a zero normal (a caller that truncates distances there does
+        not need them; of several geoms, only the nearer points' normals are computed)."""
         dist, q = self._per_geom(p_object_m)
-        rows = np.arange(len(p_object_m))
-        best = dist.argmin(axis=1)
-        d = dist[rows, best]
+        if len(self.shape) == 1 and self.shape[0] == 0:  # one box: cheap normals for all
+            d = dist[:, 0]
+            normal = self._normals(q[:, 0], np.zeros(len(d), dtype=np.intp))
+            if within_m is not None:
+                normal[d >= within_m] = 0.0
+            return d, normal
+        if len(self.shape) == 1:
+            d, best = dist[:, 0], np.zeros(len(dist), dtype=np.intp)
+        else:
+            best = dist.argmin(axis=1)
+            d = dist[np.arange(len(dist)), best]
         if within_m is None:
-            return d, self._normals(q[rows, best], best)
+            return d, self._normals(q[np.arange(len(d)), best], best)
         near = np.flatnonzero(d < within_m)
         normal = np.zeros((len(d), 3))
         if len(near):
@@ -119,14 +128,21 @@ class GeomShapes:
         whole = len(self._by_kind) == 1  # one kind of geom: no need to gather its columns
         for kind, sel in self._by_kind:
             qs = q if whole else q[:, sel]
-            x, y, z = np.abs(qs[..., 0]), np.abs(qs[..., 1]), np.abs(qs[..., 2])
             if kind == 0:  # box: reductions over the size-3 axis are slow, so by component
-                h = self.half_m[sel]
-                ox, oy, oz = x - h[:, 0], y - h[:, 1], z - h[:, 2]
+                o = np.abs(qs) - (self.half_m if whole else self.half_m[sel])
+                ox, oy, oz = o[..., 0], o[..., 1], o[..., 2]
                 inside = np.minimum(np.maximum(np.maximum(ox, oy), oz), 0.0)
-                px, py, pz = np.maximum(ox, 0.0), np.maximum(oy, 0.0), np.maximum(oz, 0.0)
-                sd = inside + np.sqrt(px * px + py * py + pz * pz)
-            elif kind == 1:
+                p = np.maximum(o, 0.0)
+                p *= p
+                sd = inside + np.sqrt(p[..., 0] + p[..., 1] + p[..., 2])
+                np.abs(sd, out=sd)
+                if whole:
+                    dist = sd
+                else:
+                    dist[:, sel] = sd
+                continue
+            x, y, z = np.abs(qs[..., 0]), np.abs(qs[..., 1]), np.abs(qs[..., 2])
+            if kind == 1:
                 sd = np.sqrt(x * x + y * y + z * z) - self.radius_m[sel]
             else:
                 dr = np.hypot(x, y) - self.radius_m[sel]
@@ -140,27 +156,47 @@ class GeomShapes:
                 dist[:, sel] = np.abs(sd)
         return dist, q
 
+    @cached_property
+    def _face_normals(self) -> np.ndarray:
+        """(3 G, 3) row 3 g + k: column k of geom g's rotation, its +k face's normal."""
+        return np.ascontiguousarray(self.T_object_geom[:, :3, :3].transpose(0, 2, 1)).reshape(-1, 3)
+
     def _normals(self, q: np.ndarray, geom: np.ndarray) -> np.ndarray:
         """(N, 3) object-frame outward normals at geom-frame points q (N, 3) of geoms (N,)."""
-        rows = np.arange(len(q))
-        sign = np.where(q >= 0, 1.0, -1.0)
-        k = (np.abs(q) - self.half_m[geom]).argmax(axis=1)
-        if len(self._by_kind) == 1 and self._by_kind[0][0] == 0:
+        single = len(self.shape) == 1  # one geom: broadcast its numbers, no gathers
+        kinds = {kind for kind, _ in self._by_kind}
+        if kinds == {0}:
+            k, sign_k = self._box_faces(q, geom)
             # R (±e_k) is ±(column k of R), the matrix product's numbers without its cost
-            return np.asarray(self.T_object_geom[geom, :3, k] * sign[rows, k][:, None])
-        n_box = np.zeros_like(q)
-        n_box[rows, k] = sign[rows, k]
-        n_sph = q / np.maximum(np.sqrt((q * q).sum(axis=1)), 1e-12)[:, None]
-        rho = np.maximum(np.hypot(q[:, 0], q[:, 1]), 1e-12)
-        radial = (rho - self.radius_m[geom]) > (np.abs(q[:, 2]) - self.half_h_m[geom])
-        n_cyl = np.where(
-            radial[:, None],
-            np.c_[q[:, 0] / rho, q[:, 1] / rho, np.zeros(len(q))],
-            np.c_[np.zeros((len(q), 2)), sign[:, 2]],
-        )
+            return np.asarray(self._face_normals[k if single else 3 * geom + k] * sign_k[:, None])
+        rows = np.arange(len(q))
         kind = self.shape[geom][:, None]
-        n_local = np.where(kind == 0, n_box, np.where(kind == 1, n_sph, n_cyl))
+        n_local = np.zeros_like(q)
+        if 0 in kinds:
+            k, sign_k = self._box_faces(q, geom)
+            n_box = np.zeros_like(q)
+            n_box[rows, k] = sign_k
+            n_local = np.where(kind == 0, n_box, n_local)
+        if 1 in kinds:
+            n_sph = q / np.maximum(np.sqrt((q * q).sum(axis=1)), 1e-12)[:, None]
+            n_local = np.where(kind == 1, n_sph, n_local)
+        if 2 in kinds:
+            rho = np.maximum(np.hypot(q[:, 0], q[:, 1]), 1e-12)
+            radial = (rho - self.radius_m[geom]) > (np.abs(q[:, 2]) - self.half_h_m[geom])
+            n_cyl = np.zeros_like(q)
+            n_cyl[:, 0] = np.where(radial, q[:, 0] / rho, 0.0)
+            n_cyl[:, 1] = np.where(radial, q[:, 1] / rho, 0.0)
+            n_cyl[:, 2] = np.where(radial, 0.0, np.where(q[:, 2] >= 0, 1.0, -1.0))
+            n_local = np.where(kind == 2, n_cyl, n_local)
         return np.einsum("nij,nj->ni", self.T_object_geom[geom, :3, :3], n_local)
+
+    def _box_faces(self, q: np.ndarray, geom: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """((N,) axis k of the box face nearest each geom-frame point q (N, 3) of geoms (N,),
+        (N,) ±1 the side of q on that axis)."""
+        half = self.half_m if len(self.shape) == 1 else self.half_m[geom]
+        k = (np.abs(q) - half).argmax(axis=1)
+        q_k = np.take_along_axis(q, k[:, None], axis=1)[:, 0]
+        return k, np.where(q_k >= 0, 1.0, -1.0)
 
 
 def _half_extents(g: GeomSpec) -> tuple[tuple[float, float, float], int, float, float]:

@@ -124,7 +124,9 @@ def _clearances(grasps: list[tuple[np.ndarray, np.ndarray]], obstacles: np.ndarr
     the approach corridor to the obstacles' bounds (P, 2, 3), all grasps in one pass."""
     if len(obstacles) == 0:
         return [CLEARANCE_CAP_M] * len(grasps)
-    paths = np.stack([p[None] - CORRIDOR_M[:, None] * a[None] for p, a in grasps])
+    p = np.array([p for p, _ in grasps])
+    a = np.array([a for _, a in grasps])
+    paths = p[:, None] - CORRIDOR_M[None, :, None] * a[:, None]
     d = aabb_distance_m(paths.reshape(-1, 3), obstacles).reshape(len(grasps), -1).min(axis=1)
     return [float(min(x, CLEARANCE_CAP_M)) for x in d]
 
@@ -142,7 +144,8 @@ def _faces(box: YawBox, emb: Embodiment) -> list[tuple[GraspName, np.ndarray, np
         ("right", -emb.left_world),
     ):
         a, b = float(R[:, 0] @ want), float(R[:, 1] @ want)  # -n · want is exactly -(n · want)
-        k = int(np.argmax([a, -a, b, -b]))
+        signed = [a, -a, b, -b]
+        k = signed.index(max(signed))  # the first largest, as np.argmax
         p = box.center_m + normals[k] * half[k]
         out.append((name, p, -normals[k], float(box.extents_m[2])))
     return out  # type: ignore[return-value]

@@ -64,11 +64,11 @@ def lift_segments(
     """Lift the pixels whose segment id (per-camera (H, W) int image, -1 = none) is ≥ 0 and,
     when `wanted` (bool lookup by id) is given, wanted; fuse all views into one set."""
     parts: list[tuple[np.ndarray, ...]] = []
+    # by id + 1: no segment (-1) and ids past `wanted` clip to a False at either end
+    lookup = None if wanted is None else np.concatenate(([False], wanted, [False]))
     for ci, (frame, seg) in enumerate(zip(frames, ids, strict=True)):
         flat = seg.reshape(-1)
-        sel = flat >= 0
-        if wanted is not None:
-            sel &= wanted[np.clip(flat, 0, len(wanted) - 1)] & (flat < len(wanted))
+        sel = flat >= 0 if lookup is None else np.take(lookup, flat + 1, mode="clip")
         pixel = np.flatnonzero(sel)
         p, pixel = lift_pixels(frame, pixel)
         rgb = frame.rgb.reshape(-1, 3)[pixel] if frame.rgb.size else np.zeros((len(p), 3), np.uint8)
@@ -87,7 +87,7 @@ def group_by_key(keys: np.ndarray) -> dict[int, np.ndarray]:
     order = np.argsort(keys, kind="stable")
     sorted_keys = keys[order]
     cuts = np.flatnonzero(np.diff(sorted_keys)) + 1
-    starts = np.r_[0, cuts]
+    starts = np.concatenate(([0], cuts))
     return {
         int(sorted_keys[s]): chunk for s, chunk in zip(starts, np.split(order, cuts), strict=True)
     }
@@ -98,7 +98,16 @@ def inlier_mask(points_m: np.ndarray, k: float = 6.0, floor_m: float = 0.02) -> 
     of the median on every axis — drops stray pixels (depth edges, mis-labelled specks)."""
     if len(points_m) < 8:
         return np.ones(len(points_m), dtype=bool)
-    med = np.median(points_m, axis=0)
+    med = median_rows(points_m)
     dev = np.abs(points_m - med)
-    scale = 1.4826 * np.median(dev, axis=0)
+    scale = 1.4826 * median_rows(dev)
     return np.asarray(np.all(dev <= k * scale + floor_m, axis=1))
+
+
+def median_rows(a: np.ndarray) -> np.ndarray:
+    """`np.median(a, axis=0)` of finite values (N ≥ 1 rows), without its per-call checks:
+    the middle row of a partition, or the mean of the two middle rows."""
+    n = len(a)
+    lo, hi = (n - 1) // 2, n // 2
+    part = np.partition(a, hi if lo == hi else (lo, hi), axis=0)
+    return np.asarray(part[hi] if lo == hi else (part[lo] + part[hi]) / 2)

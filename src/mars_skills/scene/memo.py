@@ -22,17 +22,18 @@ T = TypeVar("T")
 
 
 def input_key(inputs: Sequence[np.ndarray | float | bool | str]) -> bytes:
-    """The exact identity of some inputs: each array's dtype, shape and bytes, each scalar's
-    repr (floats by their exact value)."""
-    parts: list[bytes] = []
+    """The exact identity of some inputs: each array's dtype, shape and bytes (C order),
+    each scalar's repr (floats by their exact value). The dtypes, shapes and reprs lead, so
+    they fix where each array's bytes start and end."""
+    meta: list[str] = []
+    data: list[bytes] = []
     for x in inputs:
         if isinstance(x, np.ndarray):
-            a = np.ascontiguousarray(x)
-            parts += [f"{a.dtype.str}{a.shape}".encode(), a.tobytes()]
+            meta.append(f"{x.dtype.str}{x.shape}")
+            data.append(x.tobytes())
         else:
-            parts.append(repr(x).encode())
-        parts.append(b"\x00")
-    return b"".join(parts)
+            meta.append(repr(x))
+    return "\x00".join(meta).encode() + b"\x00" + b"".join(data)
 
 
 class LastValues(Generic[T]):

@@ -290,8 +290,8 @@ class Perception:
                 seen.append(self._fixture(mo, lifted, idx, cam_pos, n, per_cam, colour))
                 t_art += time.perf_counter() - t0
             elif idx is not None:
-                view = view_direction_xy(lifted.p_world_m[idx], lifted, idx, cams)
                 pts = lifted.p_world_m[idx]
+                view = view_direction_xy(pts, lifted, idx, cams)
                 seen.append(self._movable(info, mo, pts, view, n, per_cam, seg.depth_noise_m))
         self._carry(seen)
         clock.add("articulation", t_art)

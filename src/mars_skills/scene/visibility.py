@@ -59,7 +59,7 @@ def silhouettes_px(boxes: Sequence[YawBox], frame: CameraFrame) -> np.ndarray:
     out[behind] = 0.0
     image = np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]])
     for i in np.flatnonzero(~behind & ~within):
-        uv = np.c_[u[i], v[i]]
+        uv = np.stack((u[i], v[i]), axis=1)
         try:
             hull = uv[ConvexHull(uv).vertices]
         except QhullError:
@@ -109,7 +109,9 @@ def view_direction_xy(
     if idx is None or len(points_m) == 0:
         return np.zeros(2)
     centre = points_m.mean(axis=0)
-    cams, n = np.unique(lifted.camera[idx], return_counts=True)
+    per_camera = np.bincount(lifted.camera[idx])
+    cams = np.flatnonzero(per_camera)
+    n = per_camera[cams]
     total = np.zeros(2)
     for c, k in zip(cams, n, strict=True):
         d = centre[:2] - frames[int(c)].T_world_camera[:2, 3]
@@ -130,5 +132,5 @@ def top_is_open(points_m: np.ndarray, box: YawBox) -> bool:
     i = np.floor((q[:, 0] + box.extents_m[0] / 2) / CELL_M).astype(int) - 1
     j = np.floor((q[:, 1] + box.extents_m[1] / 2) / CELL_M).astype(int) - 1
     ok = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
-    filled = len(np.unique(i[ok] * ny + j[ok]))
+    filled = int(np.count_nonzero(np.bincount(i[ok] * ny + j[ok])))
     return filled < OPEN_FILL * nx * ny
