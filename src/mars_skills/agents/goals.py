@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from mars_skills.agents.intent import Intent
+from mars_skills.agents.slide_out import is_slide_out, slid_out
 from mars_skills.agents.templates import is_release
 from mars_skills.scene.graph import ObjectNode, SceneGraph
 from mars_skills.scene.relation import Relation
@@ -162,8 +163,18 @@ def goal_reached(
         return graph.holds(Relation(subject=intent.indicator, predicate=want))
     if f == "lift":
         return _held(graph, intent.target) and not _resting(graph, intent.target)
-    if f == "unstack":  # taken off: held up, on nothing
-        return _held(graph, intent.target) and not _resting(graph, intent.target)
+    if f == "unstack":  # taken off and set down on something else, the gripper free
+        below = {
+            r.object
+            for r in (first.relations if first is not None else ())
+            if r.subject == intent.target and r.predicate == "on_top_of"
+        }
+        on = {
+            r.object
+            for r in graph.relations
+            if r.subject == intent.target and r.predicate in ("on_top_of", "inside")
+        }
+        return not _held(graph, intent.target) and bool(on) and not on & below
     if f in ("place", "stack"):
         dest = intent.destination or ""
         rel = any(
@@ -208,6 +219,8 @@ def step_succeeded(
         if _held(after, t):
             return False, f"the {t} is still in the gripper: it was not let go"
         return True, f"the gripper let go of the {t}"
+    if is_slide_out(skill):
+        return slid_out(skill, before, after)
     if kind == "place" and _held(after, t):  # whatever the rule says, a place lets go
         return False, f"the {t} is still in the gripper: it was not released"
     if rule.required or rule.forbidden:

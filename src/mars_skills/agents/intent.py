@@ -14,7 +14,12 @@ handle, the light it drives), never from its name.
    name the node (its label's noun, id, or an alias), colour and size words must not
    contradict it. A phrase that names nothing gets "I can't find 'X'; the scene has: …",
    with the closest names; one that names a declared object perception does not see gets
-   "the X is not visible", and nothing else is acted on instead.
+   "the X is not visible", and nothing else is acted on instead. A phrase ends at a word
+   that is not the scene's and reads as a verb, state, participle, adverb or number after
+   its noun ("the drawer open", "the block lying in …", "ninety degrees"). General English
+   nouns name by kind, never by class: "object"/"item"/"thing" any movable object, "cube" a
+   box-like one (best one with nearly equal sides); "it" with nothing else to move is the
+   held object; "the other one" repeats the noun before it.
 3. The action: a named jointed part (or its handle, or the light it drives) with an
    open/close/slide/press/switch verb operates that mechanism; otherwise the verbs and the
    prepositions pick lift, place (the object after "in"/"on" is the destination), push,
@@ -79,7 +84,15 @@ _VARIANTS = {
     "tiny": "small",
     "switched": "switch",
     "turned": "turn",
+    "cupboard": "cabinet",  # the same piece of furniture
+    "opened": "open",
+    "closed": "close",
 }
+# head nouns that name any movable object ("the grasped object", "place the item in …")
+_GENERIC_NOUNS = {"object", "item", "thing", "piece", "part"}
+# shape nouns: a box-like movable object, best one whose sides are nearly equal
+_SHAPE_NOUNS = {"cube"}
+_CUBIC_RATIO = 1.5  # longest / shortest side of a box that "cube" fits best
 COLOURS = {
     "red",
     "green",
@@ -194,7 +207,7 @@ _STATES_ON = {"on", "activate", "enable", "light", "illuminate"}
 _STATES_OFF = {"off", "deactivate", "disable", "dark", "extinguish"}
 _OPEN = {"open", "pull", "extend"}
 _CLOSE = {"close", "shut"}
-_LIFT = {"lift", "raise", "pick", "grab", "grasp", "take", "hold", "elevate"}
+_LIFT = {"lift", "raise", "pick", "grab", "grasp", "take", "hold", "elevate", "get", "remove"}
 _PLACE = {
     "put",
     "place",
@@ -209,6 +222,7 @@ _PLACE = {
     "load",
     "stow",
     "carry",
+    "leave",
 }
 _PUSH = {"push", "shove", "nudge", "slide", "sweep", "shift", "move"}
 _ROTATE = {"rotate", "turn", "twist", "spin"}
@@ -288,6 +302,8 @@ class _Entry:
     colours: frozenset[str]
     sizes: frozenset[str]
     seen: bool
+    movable: bool = False  # a free object (no joint, not a fixture of the map)
+    cubic: bool = False  # its box's sides are nearly equal
 
 
 def _split(text: str) -> list[str]:
@@ -301,6 +317,8 @@ def _entry(
     aliases: tuple[str, ...],
     seen: bool,
     kind_nouns: tuple[str, ...] = (),
+    movable: bool = False,
+    cubic: bool = False,
 ) -> _Entry:
     id_words, label_words = _split(oid.replace("_", " ")), _split(label)
     alias_words = [_split(a) for a in aliases]
@@ -321,17 +339,37 @@ def _entry(
         frozenset(everything & COLOURS),
         frozenset(everything & SIZES),
         seen,
+        movable,
+        cubic,
     )
 
 
 def _vocabulary(graph: SceneGraph) -> list[_Entry]:
     # what a node is, whatever it is called: a node with a light state is a light
     out = [
-        _entry(n.id, n.label, n.caption, n.aliases, True, ("light",) if n.light else ())
+        _entry(
+            n.id,
+            n.label,
+            n.caption,
+            n.aliases,
+            True,
+            ("light",) if n.light else (),
+            movable=_movable(n),
+            cubic=max(n.extents_m) <= _CUBIC_RATIO * max(min(n.extents_m), 1e-6),
+        )
         for n in graph.nodes
     ]
     out += [_entry(u.id, u.label, u.caption, u.aliases, False) for u in graph.unseen]
     return out
+
+
+def _movable(node: ObjectNode) -> bool:
+    return (
+        node.source != "map"
+        and node.articulation is None
+        and node.part_of is None
+        and node.light is None
+    )
 
 
 def _name_of(graph: SceneGraph, oid: str) -> str:
@@ -357,8 +395,13 @@ def _mentions(toks: list[str], vocab_words: set[str]) -> list[Mention]:
     while i < len(toks):
         t = toks[i]
         after_det = t in _DETERMINERS
+        verb_here = (i == 0 or toks[i - 1] in _CLAUSE_START) and t in _STATES_ON | _STATES_OFF
         starts = after_det or (
-            t in vocab_words and t not in _VERBS and t not in _BOUNDARY and t not in _FILLER
+            t in vocab_words
+            and t not in _VERBS
+            and t not in _BOUNDARY
+            and t not in _FILLER
+            and not verb_here
         )
         if not starts:
             i += 1
@@ -367,6 +410,8 @@ def _mentions(toks: list[str], vocab_words: set[str]) -> list[Mention]:
         phrase: list[str] = []
         while j < len(toks) and toks[j] not in _BOUNDARY:
             w = toks[j]
+            if phrase and w not in vocab_words and _ends_phrase(w, after_det):
+                break  # "the drawer open", "the block lying in …", "the block you hold"
             if not after_det and w in _VERBS and phrase:
                 break
             if w not in _NP_FILLER:
@@ -377,6 +422,8 @@ def _mentions(toks: list[str], vocab_words: set[str]) -> list[Mention]:
             while k >= 0 and toks[k] in _FILLER:
                 k -= 1
             prep = toks[k] if k >= 0 and toks[k] in _PREPS else None
+            if prep in ("on", "off") and k >= 1 and toks[k - 1] in _SWITCH:
+                prep = None  # "switch on the lamp": a state, not a place
             if prep == "of" and k >= 2 and toks[k - 1] == "top" and toks[k - 2] in _PREP_ONTO:
                 prep = "on"  # "on top of X" puts onto X
             if t in _OTHER:
@@ -384,6 +431,59 @@ def _mentions(toks: list[str], vocab_words: set[str]) -> list[Mention]:
             out.append(Mention(tuple(phrase), i, prep))
         i = max(j, i + 1)
     return out
+
+
+_CLAUSE = {
+    "that",
+    "which",
+    "who",
+    "where",
+    "hold",
+    "lying",
+    "should",
+    "must",
+    "be",
+    "again",
+    "completely",
+    "fully",
+    "entirely",
+    "halfway",
+    "degree",
+    "half",
+    "quarter",
+}
+_NUMBERS = {
+    "one",
+    "two",
+    "three",
+    "four",
+    "five",
+    "ten",
+    "twenty",
+    "thirty",
+    "forty",
+    "forty-five",
+    "fifty",
+    "sixty",
+    "ninety",
+    "hundred",
+}
+
+
+_CLAUSE_START = {",", ";", "and", "then", "to", "please"}
+
+
+def _ends_phrase(word: str, after_det: bool) -> bool:
+    """Whether `word` (not a word of the scene's vocabulary) ends a noun phrase: a verb or an
+    adjective of state after the noun ("the drawer open"), a participle or a clause."""
+    return (
+        word in _CLAUSE
+        or word in _NUMBERS
+        or word.isdigit()
+        or (after_det and word in _VERBS)
+        or (len(word) > 5 and word.endswith(("ing", "ly")))  # "lying", "slowly"
+        or (len(word) > 4 and word.endswith("ed"))  # "closed", "placed"
+    )
 
 
 def _score(m: Mention, e: _Entry) -> float | None:
@@ -406,6 +506,10 @@ def _score(m: Mention, e: _Entry) -> float | None:
         score = 6.0
     elif head in e.words:
         score = 2.0  # "the drawer" names the drawer better than the drawer's handle
+    elif head in _SHAPE_NOUNS and e.movable:
+        score = 4.0 if e.cubic else 3.0  # "the blue cube": a box-like block
+    elif head in _GENERIC_NOUNS and e.movable:
+        score = 1.5  # "the grasped object": any movable one, the words settle which
     else:
         return None
     score += sum(1.0 for w in nouns[:-1] if w in e.words)
@@ -461,10 +565,13 @@ def _grip_point(part: ObjectNode) -> str:
 
 
 def _state(has: set[str]) -> Direction:
-    """on/off asked for: "off" and its kin win over "on" ("switch the lamp off")."""
+    """on/off asked for: "off" and its kin win over "on" ("switch the lamp off"); with no
+    such word, a lever pushed "down" is off, else on."""
     if has & _STATES_OFF:
         return "off"
-    return "on"
+    if has & _STATES_ON:
+        return "on"
+    return "off" if "down" in has and "up" not in has else "on"
 
 
 def _operate(part: ObjectNode, has: set[str], text: str) -> Intent | None:
@@ -503,6 +610,7 @@ def candidates(m: Mention, graph: SceneGraph, vocab: list[_Entry]) -> list[str]:
     return [best] + sorted(i for i, s in scores.items() if s == scores[best] and i != best)
 
 
+_PRONOUNS = {"it", "this", "that"}  # with nothing else named to move: the held object
 _NOT_OBJECTS = HAND_WORDS | {"stack", "pile", "tower"}  # "off the stack", "in your hand"
 _UNSTACK_WITH = {"off", "remove", "take", "separate", "split", "from", "apart"}
 
@@ -523,6 +631,17 @@ def _phrases(toks: list[str], vocab_words: set[str]) -> tuple[list[Mention], boo
     return out, held_ref
 
 
+def _other_one(mentions: list[Mention]) -> list[Mention]:
+    """ "the other one" / "another": the noun of the phrase before ("stack the block on the
+    other one" means another block)."""
+    out: list[Mention] = []
+    for m in mentions:
+        if set(m.words) <= _OTHER and out:
+            m = Mention(("other", out[-1].words[-1]), m.start, m.prep)
+        out.append(m)
+    return out
+
+
 def ground(instruction: str, graph: SceneGraph) -> Intent:
     """The intent of `instruction` in `graph`; GroundingError says what is missing."""
     toks = tokens(instruction)
@@ -533,13 +652,16 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
     vocab = _vocabulary(graph)
     vocab_words = {w for e in vocab for w in e.words}
     mentions, held_ref = _phrases(toks, vocab_words)
+    mentions = _other_one(mentions)
     held = held_object(graph)
     stacking = bool(has & {"stack", "stacked", "pile"})
     into_words = _PREP_INTO | _PREP_ONTO
     choices = {m: candidates(m, graph, vocab) for m in mentions}
     # the held object, when the words fit it and say so, or it is what a place would move
+    # ("put the block in the drawer" while one is held: that one)
+    prefer_held = held_ref or stacking or bool(has & _PLACE)
     resolved = [
-        (m, held if held in c and m.prep not in into_words and (held_ref or stacking) else c[0])
+        (m, held if held in c and m.prep not in into_words and prefer_held else c[0])
         for m, c in choices.items()
     ]
     # "another block", "the other block": one the words fit that is not the held one
@@ -554,14 +676,15 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
         )
     direction: Direction = "left" if "left" in has else "right" if "right" in has else ""
     # "put X in Y", or no verb at all ("into the basket with the cup")
-    placing = bool(has & _PLACE or not has & _VERBS) and any(
+    placing = bool(has & (_PLACE | {"get"}) or not has & _VERBS) and any(
         m.prep in _PREP_INTO | _PREP_ONTO for m, _ in resolved
     )
     # "push the block into the drawer": a free object moved into something is a place
     placing = placing or (
         bool(has & _PUSH) and any(m.prep in _PREP_INTO for m, _ in resolved) and not direction
     )
-    lifting = bool(has & _LIFT) and not (has & (_OPEN | _CLOSE))
+    all_parts = all(_mechanism(graph, oid) is not None for _, oid in resolved)
+    lifting = bool(has & _LIFT) and not (has & (_OPEN | _CLOSE)) and not all_parts
     # a jointed part (or its handle, or its light) named with a verb that operates it
     if not placing and not lifting:
         for _, oid in resolved:
@@ -575,10 +698,21 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
     targets = [oid for m, oid in free if oid not in dests] or [oid for _, oid in free]
     # every object the free phrases could mean ("the blocks": each block)
     fits = [c for m, _ in free if m.prep not in into_words for c in choices[m]]
+    nothing_named = not [oid for m, oid in free if oid not in dests]
+    if held is not None and nothing_named and (has & _PRONOUNS or held_ref):
+        targets = [held]  # "put it in the drawer": the held object
+        fits = fits or [held]
+    # "lift the top block off the other block": taken off a movable object is an unstack
+    off_movable = any(
+        m.prep in ("off", "from") and (n := graph.node(oid)) is not None and _movable(n)
+        for m, oid in free
+    )
     if (
         "unstack" in has
         or (stacking and has & _UNSTACK_WITH)
         or (not stacking and has & {"separate", "split"})
+        or (off_movable and has & (_LIFT | {"remove"}))
+        or ("top" in has and has & _LIFT and _on_another(graph, fits or targets))
     ):
         return Intent("unstack", _upper(graph, fits or targets) or "", text=instruction)
     if stacking:
@@ -608,6 +742,9 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
             mine = next((choices[m] for m, oid in free if oid == target), [target])
             if held not in mine and len(mine) > 1:  # "the block": the one nearest its goal
                 target = nearest(graph, mine, dest)
+            theirs = next((choices[m] for m, oid in resolved if oid == dest), [dest])
+            if not into and len(theirs) > 1:  # "on another block": one with a clear top
+                dest = stack_base(graph, theirs, target) or dest
             door = _mechanism(graph, dest)
             if door is not None and door.articulation is not None:
                 # "in the sliding cabinet": onto the board its door slides over
@@ -633,6 +770,13 @@ def _hollow(graph: SceneGraph, oid: str) -> bool:
     """Whether perception sees an open top on `oid` (a container to put things into)."""
     node = graph.node(oid)
     return node is not None and any("open top" in g.reason for g in node.grasps)
+
+
+def _on_another(graph: SceneGraph, candidates: list[str]) -> bool:
+    """Whether one of `candidates` stands on another movable object ("the block on top")."""
+    upper = _upper(graph, candidates)
+    below = [r.object for r in graph.relations if r.predicate == "on_top_of" and r.subject == upper]
+    return any(b is not None and (n := graph.node(b)) is not None and _movable(n) for b in below)
 
 
 def _upper(graph: SceneGraph, candidates: list[str]) -> str | None:

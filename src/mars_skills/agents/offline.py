@@ -13,7 +13,7 @@ from __future__ import annotations
 import contextlib
 import random
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -26,6 +26,8 @@ from mars_skills.agents.protocol import (
     Stop,
     Verdict,
 )
+from mars_skills.agents.set_down import lower_of, set_down
+from mars_skills.agents.slide_out import is_slide_out, roofed, slide_out
 from mars_skills.agents.templates import first_skill, is_release, release
 from mars_skills.memory import ObjectDescriptor
 from mars_skills.scene.graph import SceneGraph
@@ -37,6 +39,7 @@ MAX_FAILURES_PER_STEP = 6
 # (turn about the object from the side facing the robot, deg; downward pitch, deg): side
 # grasps an arm can reach when a level one puts a joint at its limit; faces snapped every 45°
 FACING_TRIES = ((0, 7.0), (45, 7.0), (-45, 7.0), (0, 12.0))
+MAX_SLIDE_OUTS = 2  # slide-outs tried on one object before its pick goes ahead anyway
 RESET_AFTER = 4  # consecutive failures after which the monitor asks for a reset
 
 
@@ -160,9 +163,17 @@ class OfflinePlanner:
         )
         grasp = None if picked is None else picked.grasp_pose.model_dump(mode="json")
         want = first_skill(intent, ctx.graph, ctx.robot, holding, grasp)
+        if intent.family == "unstack" and holding == intent.target:
+            # taken off: set it down beside the object it stood on, so the arm is free
+            lower = lower_of(graph0, intent.target)
+            now = ctx.graph.node(lower.id) if lower is not None else None
+            if now is not None:
+                want = set_down(intent, ctx.graph, ctx.robot, grasp, now) or want
         kind = step_kind(want)
         if kind == "pick" and (why := ungraspable(ctx.graph, want.target_object)):
             return Stop(reason=why, failed=True)
+        if kind == "pick" and (out := self._slide_out_first(ctx, intent, want)) is not None:
+            return out
         fails = 0
         for h in reversed(ctx.history):
             if h.outcome == "success" or step_kind(h.skill) != kind:
@@ -181,7 +192,7 @@ class OfflinePlanner:
         for r in ctx.retrieved:
             if r.score < self.min_retrieval_score or step_kind(r.skill) != kind:
                 continue
-            if is_release(r.skill):
+            if is_release(r.skill) or is_slide_out(r.skill):
                 continue
             if not _fits(r.skill, intent, ctx.graph, r.target_extents_m):
                 continue
@@ -191,6 +202,17 @@ class OfflinePlanner:
             if skill.name not in tried:
                 return skill
         return want
+
+    def _slide_out_first(self, ctx: PlannerContext, intent: Intent, pick: Skill) -> Skill | None:
+        """A slide-out before picking an object a roof hangs over (`slide_out.roofed`), unless
+        two were tried on it already; None when the pick can go ahead."""
+        t = pick.target_object
+        if not roofed(ctx.graph, t):
+            return None
+        tries = sum(1 for h in ctx.history if is_slide_out(h.skill) and h.skill.target_object == t)
+        if tries >= MAX_SLIDE_OUTS:
+            return None
+        return slide_out(replace(intent, target=t), ctx.graph, ctx.robot)
 
     def _release(self, ctx: PlannerContext, intent: Intent, holding: str | None) -> Skill | None:
         """Let go of what the gripper still holds once the goal is reached (a drawer's handle,
@@ -251,16 +273,18 @@ class OfflineMonitor:
             return Verdict(
                 outcome="success",
                 feedback=f"{skill.name}: {seen}.",
-                remember=not is_release(skill),  # letting go is no skill worth keeping
+                # letting go is no skill worth keeping; a slide-out fits one place only
+                remember=not is_release(skill) and not is_slide_out(skill),
                 task_complete=done,
             )
         why = self._diagnose(ctx, seen)
         refined = self._refine(ctx, why)
         fails = 1 + sum(1 for h in reversed(ctx.history) if h.outcome == "failure")
-        ruined = self._ruined(ctx)
-        return Verdict(
-            outcome="failure", feedback=why, refined=refined, reset=ruined or fails >= RESET_AFTER
-        )
+        # after repeated failures a fresh scene helps only if they disturbed it: failures
+        # that left the target where it was would meet the same scene again, and a run that
+        # allows no reset (a chain's subtask) would end for nothing
+        reset = self._ruined(ctx) or (fails >= RESET_AFTER and _disturbed(ctx))
+        return Verdict(outcome="failure", feedback=why, refined=refined, reset=reset)
 
     # ------------------------------------------------------------------ diagnosis
     def _diagnose(self, ctx: MonitorContext, seen: str) -> str:
@@ -418,6 +442,18 @@ class OfflineMonitor:
         strong, weak = out[: len(out) // 2], out[len(out) // 2 :]
         self.rng.shuffle(weak)  # seeded variety among the weaker options, in place
         return strong + weak
+
+
+DISTURBED_M = 0.01  # beyond perception's noise: a failed step moved its target this far
+
+
+def _disturbed(ctx: MonitorContext) -> bool:
+    """Whether the failed step moved its target (m, `DISTURBED_M`) or lost sight of it."""
+    t = ctx.skill.target_object
+    a, b = ctx.graph_before.node(t), ctx.graph_after.node(t)
+    if a is None or b is None:
+        return True
+    return float(np.linalg.norm(np.subtract(b.centroid_m, a.centroid_m))) > DISTURBED_M
 
 
 # what the grasp candidates say when the gripper itself cannot take a face (scene/grasps.py)

@@ -58,7 +58,7 @@ def _wp(
     return {"reference": reference, "offset_m": list(offset), "frame": frame, **kw}
 
 
-def _skill(
+def build_skill(
     name: str,
     description: str,
     intent: Intent,
@@ -74,7 +74,10 @@ def _skill(
     target: str | None = None,
     inputs_extra: dict[str, Any] | None = None,
     pitch_deg: float = 0.0,
+    timeout_s: float = 15.0,
 ) -> Skill:
+    """The offline planner's skill document from its parts (one place for the fields every
+    template fills the same way); raises pydantic's ValidationError on a bad part."""
     doc = {
         "name": name,
         "description": description,
@@ -89,7 +92,7 @@ def _skill(
         "gripper_policy": gripper,
         "preconditions": preconditions or [],
         "termination": termination or {},
-        "timeout_s": 15.0,
+        "timeout_s": timeout_s,
         "provenance": Provenance(
             created_by="offline-planner", instruction=intent.text, embodiment=robot
         ).model_dump(),
@@ -100,7 +103,7 @@ def _skill(
 def pick(intent: Intent, graph: SceneGraph, robot: str, target: str | None = None) -> Skill:
     t = target or intent.target
     cand = _grasp_choice(graph, t, ("top", "front", "left", "right"))
-    return _skill(
+    return build_skill(
         f"pick_{t}_{cand}",
         f"Approach the {t} ({cand} grasp), grip it, lift it {LIFT_M:g} m.",
         intent,
@@ -142,7 +145,7 @@ def place(
     yaw = 0.0 if grasp["candidate"] == "top" else _turn_about_base_deg(graph, node, target)
     # the open part of a board a sliding door half covers (a cabinet), else its centre
     dx, dy = (round(v, 4) for v in open_stretch(graph, dest))
-    return _skill(
+    return build_skill(
         f"place_{intent.target}_{'in' if into else 'on'}_{dest}",
         f"Carry the held {intent.target} over the {dest}, lower it, release, retreat.",
         intent,
@@ -196,7 +199,7 @@ def articulate(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
     value, lo, hi, left_sign = _joint(graph, intent)
     if intent.family == "close_drawer":
         push_in = round(lo - value + CLOSE_EXTRA_M, 4)
-        return _skill(
+        return build_skill(
             "close_drawer_push",
             f"Stand off in front of the {intent.target} and push the {part} in along its "
             "joint with the open tool, then back off.",
@@ -223,7 +226,7 @@ def articulate(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
         share = SLIDE_SHARE if (left == (left_sign > 0)) else 1.0 - SLIDE_SHARE
         dist, state = lo + share * (hi - lo) - value, ("is_left" if left else "is_right")
         cand = "top"
-    return _skill(
+    return build_skill(
         f"{intent.family}_{intent.direction}".rstrip("_"),
         f"Grip the {intent.target} ({cand} grasp) and move it {abs(dist):.3g} m along its joint.",
         intent,
@@ -260,7 +263,7 @@ def press(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
             _wp(offset=(0, 0, round(hi - lo + PRESS_EXTRA_M, 4))),
             _wp("previous", (0, 0, 0.08), "world"),
         ]
-        return _skill(
+        return build_skill(
             f"press_button_{state}",
             f"Press the {intent.target} from above so {light} turns {state}.",
             intent,
@@ -272,7 +275,7 @@ def press(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
         )
     share = SWITCH_SHARE if state == "on" else 1.0 - SWITCH_SHARE
     dist = round(lo + share * (hi - lo) - value, 4)
-    return _skill(
+    return build_skill(
         f"switch_light_{state}",
         f"Grip the {intent.target} from above and slide it {dist:+g} m along its joint so "
         f"{light} turns {state}.",
@@ -306,7 +309,7 @@ def push(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
     half = 0.5 * max(node.extents_m[:2]) if node is not None else 0.03
     bx, by = (float(v) for v in np.round(-way * (half + PUSH_BEHIND_M), 4))
     px, py = (float(v) for v in np.round(way * PUSH_M, 4))
-    return _skill(
+    return build_skill(
         f"push_{intent.target}_{intent.direction}",
         f"Come down behind the {intent.target} and push it {100 * PUSH_M:.0f} cm to the "
         f"{intent.direction}.",
@@ -323,6 +326,9 @@ def push(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
     )
 
 
+ROTATE_LIFT_M = 0.03  # a turned block is raised this far, clear of the table's friction
+
+
 def rotate(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
     """Grip the target from the top, raise it a little, turn it `TURN_DEG` about world z (left
     = counter-clockwise seen from above) and set it back down where it was. It stays in the
@@ -331,21 +337,25 @@ def rotate(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
     lo, hi = sorted(node.extents_m[:2]) if node is not None else (0.0, 1.0)
     turn = TURN_SQUARE_DEG if lo >= SQUARE_SHARE * hi else TURN_DEG
     yaw = turn if intent.direction != "right" else -turn
-    return _skill(
+    return build_skill(
         f"rotate_{intent.target}_{intent.direction}",
-        f"Grip the {intent.target} from the top, lift it 1.5 cm, turn it {yaw:+g} deg and set "
-        "it back down where it was, still held.",
+        f"Grip the {intent.target} from the top, lift it {100 * ROTATE_LIFT_M:g} cm, turn it "
+        f"{yaw:+g} deg and set it back down where it was, still held.",
         intent,
         "top",
         [
-            _wp(offset=(0, 0, -0.08), tolerance_m=0.004),
-            _wp(offset=(0, 0, 0.006)),
-            _wp("previous", (0, 0, 0.015), "world"),
-            _wp("previous", (0, 0, 0.0), "world", yaw_deg=yaw),
-            _wp(offset=(0, 0, 0.006), yaw_deg=yaw),  # where it was gripped, turned
+            _wp(offset=(0, 0, -0.1), tolerance_m=0.01),
+            _wp(offset=(0, 0, 0.012), tolerance_m=0.006),
+            # raised over where its top was, turned there, and set down where it stood
+            _wp("object", (0, 0, ROTATE_LIFT_M), "world", tolerance_m=0.008),
+            _wp("object", (0, 0, ROTATE_LIFT_M), "world", yaw_deg=yaw, tolerance_m=0.008),
+            _wp("object", (0, 0, 0), "world", yaw_deg=yaw, tolerance_m=0.006),
         ],
-        {"mode": "close_when_near", "reference": "grasp", "tau_m": 0.012},
+        {"mode": "close_when_near", "reference": "grasp", "tau_m": 0.008},
         robot,
+        # a slow turn: a fast one swings the wrist through a flip that flings the block
+        hyper={"max_speed_m_s": 0.3, "max_accel_m_s2": 1.5, "max_angular_speed_rad_s": 0.5},
+        offset=(0.0, 0.0, -0.006),  # closes 6 mm below its top: the fingers clear the table
     )
 
 
