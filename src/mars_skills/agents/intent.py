@@ -43,6 +43,35 @@ from mars_skills.agents.reference import (
     nearest,
     stack_base,
 )
+from mars_skills.agents.words import (
+    BOUNDARY,
+    CLAUSE,
+    CLAUSE_START,
+    CLOSE,
+    COLOURS,
+    DETERMINERS,
+    FILLER,
+    GENERIC_NOUNS,
+    LIFT,
+    NP_FILLER,
+    NUMBERS,
+    OPEN,
+    OTHER,
+    PLACE,
+    PREP_INTO,
+    PREP_ONTO,
+    PREPS,
+    PRONOUNS,
+    PUSH,
+    ROTATE,
+    SHAPE_NOUNS,
+    SIZES,
+    STATES_OFF,
+    STATES_ON,
+    SWITCH,
+    VARIANTS,
+    VERBS,
+)
 from mars_skills.scene.graph import ObjectNode, SceneGraph, UnseenObject
 
 Family = Literal[
@@ -59,195 +88,7 @@ Family = Literal[
     "unstack",
 ]
 Direction = Literal["left", "right", "on", "off", ""]
-
-# English, not scene knowledge: spelling variants and words with the same meaning
-_VARIANTS = {
-    "leftwards": "left",
-    "leftward": "left",
-    "rightwards": "right",
-    "rightward": "right",
-    "anticlockwise": "left",
-    "counterclockwise": "left",
-    "counter-clockwise": "left",
-    "anti-clockwise": "left",
-    "clockwise": "right",
-    "grey": "gray",
-    "crimson": "red",
-    "scarlet": "red",
-    "navy": "blue",
-    "azure": "blue",
-    "magenta": "pink",
-    "violet": "purple",
-    "big": "large",
-    "huge": "large",
-    "little": "small",
-    "tiny": "small",
-    "switched": "switch",
-    "turned": "turn",
-    "cupboard": "cabinet",  # the same piece of furniture
-    "opened": "open",
-    "closed": "close",
-}
-# head nouns that name any movable object ("the grasped object", "place the item in …")
-_GENERIC_NOUNS = {"object", "item", "thing", "piece", "part"}
-# shape nouns: a box-like movable object, best one whose sides are nearly equal
-_SHAPE_NOUNS = {"cube"}
 _CUBIC_RATIO = 1.5  # longest / shortest side of a box that "cube" fits best
-COLOURS = {
-    "red",
-    "green",
-    "blue",
-    "yellow",
-    "orange",
-    "purple",
-    "pink",
-    "brown",
-    "black",
-    "white",
-    "gray",
-    "cyan",
-    "silver",
-    "gold",
-    "beige",
-}
-SIZES = {"small", "large"}
-_DETERMINERS = {
-    "the",
-    "a",
-    "an",
-    "this",
-    "that",
-    "these",
-    "those",
-    "my",
-    "your",
-    "its",
-    "their",
-    "another",
-}
-_OTHER = {"another", "other"}  # "on another block": not the one already named or held
-_FILLER = {
-    "please",
-    "could",
-    "would",
-    "will",
-    "you",
-    "can",
-    "kindly",
-    "robot",
-    "now",
-    "for",
-    "me",
-    "thanks",
-    "thank",
-    "go",
-    "ahead",
-    "and",
-    "then",
-    "it",
-    "them",
-    "i",
-    "want",
-    "need",
-    "like",
-    "let's",
-    "lets",
-    "us",
-    "try",
-    "just",
-    "gently",
-    "carefully",
-    "slowly",
-    "quickly",
-    "so",
-    "way",
-    "all",
-    "one",
-    "side",
-    "are",
-    "is",
-    "am",
-    "currently",
-    "still",
-    "being",
-}
-_NP_FILLER = _FILLER - {"can"}  # after "the", "can" is a can
-_PREP_INTO = {"in", "into", "inside", "within"}
-_PREP_ONTO = {"on", "onto", "atop", "upon", "over"}
-_PREPS = (
-    _PREP_INTO
-    | _PREP_ONTO
-    | {
-        "to",
-        "from",
-        "off",
-        "with",
-        "at",
-        "by",
-        "of",
-        "toward",
-        "towards",
-        "out",
-        "up",
-        "down",
-        "away",
-        "back",
-        "under",
-        "below",
-        "beside",
-        "next",
-        "near",
-        "behind",
-        "until",
-        "using",
-    }
-)
-_DIRECTIONS = {"left", "right"}
-_STATES_ON = {"on", "activate", "enable", "light", "illuminate"}
-_STATES_OFF = {"off", "deactivate", "disable", "dark", "extinguish"}
-_OPEN = {"open", "pull", "extend"}
-_CLOSE = {"close", "shut"}
-_LIFT = {"lift", "raise", "pick", "grab", "grasp", "take", "hold", "elevate", "get", "remove"}
-_PLACE = {
-    "put",
-    "place",
-    "drop",
-    "move",
-    "transfer",
-    "set",
-    "bring",
-    "deposit",
-    "insert",
-    "store",
-    "load",
-    "stow",
-    "carry",
-    "leave",
-}
-_PUSH = {"push", "shove", "nudge", "slide", "sweep", "shift", "move"}
-_ROTATE = {"rotate", "turn", "twist", "spin"}
-_PRESS = {"press", "hit", "tap", "click", "depress", "push"}
-_SWITCH = {"switch", "flip", "toggle", "turn", "activate", "deactivate", "enable", "disable"}
-_VERBS = (
-    _OPEN
-    | _CLOSE
-    | _LIFT
-    | _PLACE
-    | _PUSH
-    | _ROTATE
-    | _PRESS
-    | _SWITCH
-    | {
-        "stack",
-        "unstack",
-        "separate",
-        "split",
-        "make",
-        "get",
-        "let",
-    }
-)
-_BOUNDARY = _PREPS | _DIRECTIONS | _DETERMINERS | {",", ".", ";", "!", "?", "and", "then"}
 
 
 @dataclass(frozen=True)
@@ -281,7 +122,7 @@ def _singular(word: str) -> str:
 
 
 def _norm(word: str) -> str:
-    return _VARIANTS.get(word, word)
+    return VARIANTS.get(word, word)
 
 
 def tokens(text: str) -> list[str]:
@@ -394,13 +235,13 @@ def _mentions(toks: list[str], vocab_words: set[str]) -> list[Mention]:
     i = 0
     while i < len(toks):
         t = toks[i]
-        after_det = t in _DETERMINERS
-        verb_here = (i == 0 or toks[i - 1] in _CLAUSE_START) and t in _STATES_ON | _STATES_OFF
+        after_det = t in DETERMINERS
+        verb_here = (i == 0 or toks[i - 1] in CLAUSE_START) and t in STATES_ON | STATES_OFF
         starts = after_det or (
             t in vocab_words
-            and t not in _VERBS
-            and t not in _BOUNDARY
-            and t not in _FILLER
+            and t not in VERBS
+            and t not in BOUNDARY
+            and t not in FILLER
             and not verb_here
         )
         if not starts:
@@ -408,79 +249,39 @@ def _mentions(toks: list[str], vocab_words: set[str]) -> list[Mention]:
             continue
         j = i + 1 if after_det else i
         phrase: list[str] = []
-        while j < len(toks) and toks[j] not in _BOUNDARY:
+        while j < len(toks) and toks[j] not in BOUNDARY:
             w = toks[j]
             if phrase and w not in vocab_words and _ends_phrase(w, after_det):
                 break  # "the drawer open", "the block lying in …", "the block you hold"
-            if not after_det and w in _VERBS and phrase:
+            if not after_det and w in VERBS and phrase:
                 break
-            if w not in _NP_FILLER:
+            if w not in NP_FILLER:
                 phrase.append(_singular(w))
             j += 1
         if phrase:
             k = i - 1
-            while k >= 0 and toks[k] in _FILLER:
+            while k >= 0 and toks[k] in FILLER:
                 k -= 1
-            prep = toks[k] if k >= 0 and toks[k] in _PREPS else None
-            if prep in ("on", "off") and k >= 1 and toks[k - 1] in _SWITCH:
+            prep = toks[k] if k >= 0 and toks[k] in PREPS else None
+            if prep in ("on", "off") and k >= 1 and toks[k - 1] in SWITCH:
                 prep = None  # "switch on the lamp": a state, not a place
-            if prep == "of" and k >= 2 and toks[k - 1] == "top" and toks[k - 2] in _PREP_ONTO:
+            if prep == "of" and k >= 2 and toks[k - 1] == "top" and toks[k - 2] in PREP_ONTO:
                 prep = "on"  # "on top of X" puts onto X
-            if t in _OTHER:
+            if t in OTHER:
                 phrase.insert(0, "other")
             out.append(Mention(tuple(phrase), i, prep))
         i = max(j, i + 1)
     return out
 
 
-_CLAUSE = {
-    "that",
-    "which",
-    "who",
-    "where",
-    "hold",
-    "lying",
-    "should",
-    "must",
-    "be",
-    "again",
-    "completely",
-    "fully",
-    "entirely",
-    "halfway",
-    "degree",
-    "half",
-    "quarter",
-}
-_NUMBERS = {
-    "one",
-    "two",
-    "three",
-    "four",
-    "five",
-    "ten",
-    "twenty",
-    "thirty",
-    "forty",
-    "forty-five",
-    "fifty",
-    "sixty",
-    "ninety",
-    "hundred",
-}
-
-
-_CLAUSE_START = {",", ";", "and", "then", "to", "please"}
-
-
 def _ends_phrase(word: str, after_det: bool) -> bool:
     """Whether `word` (not a word of the scene's vocabulary) ends a noun phrase: a verb or an
     adjective of state after the noun ("the drawer open"), a participle or a clause."""
     return (
-        word in _CLAUSE
-        or word in _NUMBERS
+        word in CLAUSE
+        or word in NUMBERS
         or word.isdigit()
-        or (after_det and word in _VERBS)
+        or (after_det and word in VERBS)
         or (len(word) > 5 and word.endswith(("ing", "ly")))  # "lying", "slowly"
         or (len(word) > 4 and word.endswith("ed"))  # "closed", "placed"
     )
@@ -506,9 +307,9 @@ def _score(m: Mention, e: _Entry) -> float | None:
         score = 6.0
     elif head in e.words:
         score = 2.0  # "the drawer" names the drawer better than the drawer's handle
-    elif head in _SHAPE_NOUNS and e.movable:
+    elif head in SHAPE_NOUNS and e.movable:
         score = 4.0 if e.cubic else 3.0  # "the blue cube": a box-like block
-    elif head in _GENERIC_NOUNS and e.movable:
+    elif head in GENERIC_NOUNS and e.movable:
         score = 1.5  # "the grasped object": any movable one, the words settle which
     else:
         return None
@@ -567,9 +368,9 @@ def _grip_point(part: ObjectNode) -> str:
 def _state(has: set[str]) -> Direction:
     """on/off asked for: "off" and its kin win over "on" ("switch the lamp off"); with no
     such word, a lever pushed "down" is off, else on."""
-    if has & _STATES_OFF:
+    if has & STATES_OFF:
         return "off"
-    if has & _STATES_ON:
+    if has & STATES_ON:
         return "on"
     return "off" if "down" in has and "up" not in has else "on"
 
@@ -586,15 +387,15 @@ def _operate(part: ObjectNode, has: set[str], text: str) -> Intent | None:
             fam, part.id, direction=_state(has), text=text, part=part.id, indicator=a.drives
         )
     if a.kind == "pull_out":
-        if has & _CLOSE or ("push" in has and not direction):
+        if has & CLOSE or ("push" in has and not direction):
             return Intent("close_drawer", grip, text=text, part=part.id)
-        if has & _OPEN:
+        if has & OPEN:
             return Intent("open_drawer", grip, text=text, part=part.id)
         return None
     if a.kind == "side_slide":
         if direction:
             return Intent("slide_door", grip, direction=direction, text=text, part=part.id)
-        if has & (_OPEN | _CLOSE | _PUSH):
+        if has & (OPEN | CLOSE | PUSH):
             raise GroundingError(
                 f"say which way to move the {part.caption or part.id}: to the left or the right"
             )
@@ -610,7 +411,6 @@ def candidates(m: Mention, graph: SceneGraph, vocab: list[_Entry]) -> list[str]:
     return [best] + sorted(i for i, s in scores.items() if s == scores[best] and i != best)
 
 
-_PRONOUNS = {"it", "this", "that"}  # with nothing else named to move: the held object
 _NOT_OBJECTS = HAND_WORDS | {"stack", "pile", "tower"}  # "off the stack", "in your hand"
 _UNSTACK_WITH = {"off", "remove", "take", "separate", "split", "from", "apart"}
 
@@ -636,7 +436,7 @@ def _other_one(mentions: list[Mention]) -> list[Mention]:
     other one" means another block)."""
     out: list[Mention] = []
     for m in mentions:
-        if set(m.words) <= _OTHER and out:
+        if set(m.words) <= OTHER and out:
             m = Mention(("other", out[-1].words[-1]), m.start, m.prep)
         out.append(m)
     return out
@@ -645,7 +445,7 @@ def _other_one(mentions: list[Mention]) -> list[Mention]:
 def ground(instruction: str, graph: SceneGraph) -> Intent:
     """The intent of `instruction` in `graph`; GroundingError says what is missing."""
     toks = tokens(instruction)
-    content = [t for t in toks if t not in _FILLER and t.isalnum()]
+    content = [t for t in toks if t not in FILLER and t.isalnum()]
     if not content:
         raise GroundingError("the instruction is empty")
     has = set(toks)
@@ -655,11 +455,11 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
     mentions = _other_one(mentions)
     held = held_object(graph)
     stacking = bool(has & {"stack", "stacked", "pile"})
-    into_words = _PREP_INTO | _PREP_ONTO
+    into_words = PREP_INTO | PREP_ONTO
     choices = {m: candidates(m, graph, vocab) for m in mentions}
     # the held object, when the words fit it and say so, or it is what a place would move
     # ("put the block in the drawer" while one is held: that one)
-    prefer_held = held_ref or stacking or bool(has & _PLACE)
+    prefer_held = held_ref or stacking or bool(has & PLACE)
     resolved = [
         (m, held if held in c and m.prep not in into_words and prefer_held else c[0])
         for m, c in choices.items()
@@ -676,15 +476,15 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
         )
     direction: Direction = "left" if "left" in has else "right" if "right" in has else ""
     # "put X in Y", or no verb at all ("into the basket with the cup")
-    placing = bool(has & (_PLACE | {"get"}) or not has & _VERBS) and any(
-        m.prep in _PREP_INTO | _PREP_ONTO for m, _ in resolved
+    placing = bool(has & (PLACE | {"get"}) or not has & VERBS) and any(
+        m.prep in PREP_INTO | PREP_ONTO for m, _ in resolved
     )
     # "push the block into the drawer": a free object moved into something is a place
     placing = placing or (
-        bool(has & _PUSH) and any(m.prep in _PREP_INTO for m, _ in resolved) and not direction
+        bool(has & PUSH) and any(m.prep in PREP_INTO for m, _ in resolved) and not direction
     )
     all_parts = all(_mechanism(graph, oid) is not None for _, oid in resolved)
-    lifting = bool(has & _LIFT) and not (has & (_OPEN | _CLOSE)) and not all_parts
+    lifting = bool(has & LIFT) and not (has & (OPEN | CLOSE)) and not all_parts
     # a jointed part (or its handle, or its light) named with a verb that operates it
     if not placing and not lifting:
         for _, oid in resolved:
@@ -694,12 +494,12 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
                 if intent is not None:
                     return intent
     free = [(m, oid) for m, oid in resolved if _mechanism(graph, oid) is None]
-    dests = [oid for m, oid in resolved if m.prep in _PREP_INTO | _PREP_ONTO]
+    dests = [oid for m, oid in resolved if m.prep in PREP_INTO | PREP_ONTO]
     targets = [oid for m, oid in free if oid not in dests] or [oid for _, oid in free]
     # every object the free phrases could mean ("the blocks": each block)
     fits = [c for m, _ in free if m.prep not in into_words for c in choices[m]]
     nothing_named = not [oid for m, oid in free if oid not in dests]
-    if held is not None and nothing_named and (has & _PRONOUNS or held_ref):
+    if held is not None and nothing_named and (has & PRONOUNS or held_ref):
         targets = [held]  # "put it in the drawer": the held object
         fits = fits or [held]
     # "lift the top block off the other block": taken off a movable object is an unstack
@@ -711,8 +511,8 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
         "unstack" in has
         or (stacking and has & _UNSTACK_WITH)
         or (not stacking and has & {"separate", "split"})
-        or (off_movable and has & (_LIFT | {"remove"}))
-        or ("top" in has and has & _LIFT and _on_another(graph, fits or targets))
+        or (off_movable and has & (LIFT | {"remove"}))
+        or ("top" in has and has & LIFT and _on_another(graph, fits or targets))
     ):
         return Intent("unstack", _upper(graph, fits or targets) or "", text=instruction)
     if stacking:
@@ -729,16 +529,16 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
             + " cannot be picked up or operated that way"
         )
     target = targets[0]
-    if has & _ROTATE and not placing:
+    if has & ROTATE and not placing:
         return Intent("rotate", target, direction=direction or "left", text=instruction)
-    if has & _PUSH and direction and not placing:
+    if has & PUSH and direction and not placing:
         return Intent("push", target, direction=direction, text=instruction)
-    if placing or ((has & _PLACE) and len(resolved) >= 2):
+    if placing or ((has & PLACE) and len(resolved) >= 2):
         others = [d for d in dests if d != target] + [o for _, o in resolved if o != target]
         if others:
             dest = others[0]
             prep = next((m.prep for m, oid in resolved if oid == dest), None)
-            into = prep in _PREP_INTO or (prep is None and _hollow(graph, dest))
+            into = prep in PREP_INTO or (prep is None and _hollow(graph, dest))
             mine = next((choices[m] for m, oid in free if oid == target), [target])
             if held not in mine and len(mine) > 1:  # "the block": the one nearest its goal
                 target = nearest(graph, mine, dest)
@@ -758,7 +558,7 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
                 elif door.articulation.kind != "pull_out":
                     dest = door.id
             return Intent("place", target, destination=dest, text=instruction, into=into)
-    if has & _LIFT or has & _PLACE:
+    if has & LIFT or has & PLACE:
         return Intent("lift", target, text=instruction)
     raise GroundingError(
         f"no action recognised in {instruction!r}; say e.g. 'put the X in the Y', "

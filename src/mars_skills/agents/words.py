@@ -1,0 +1,234 @@
+"""English words the offline grounding reads (`agents/intent.py`): variants folded to one
+spelling, determiners, fillers, prepositions, directions, state words and verbs by family.
+General English only: no word here names a scene's object or maps one object class onto
+another ("cupboard" and "cabinet" are one piece of furniture; a mug is not a cup)."""
+
+from __future__ import annotations
+
+# English, not scene knowledge: spelling variants and words with the same meaning
+VARIANTS = {
+    "leftwards": "left",
+    "leftward": "left",
+    "rightwards": "right",
+    "rightward": "right",
+    "anticlockwise": "left",
+    "counterclockwise": "left",
+    "counter-clockwise": "left",
+    "anti-clockwise": "left",
+    "clockwise": "right",
+    "grey": "gray",
+    "crimson": "red",
+    "scarlet": "red",
+    "navy": "blue",
+    "azure": "blue",
+    "magenta": "pink",
+    "violet": "purple",
+    "big": "large",
+    "huge": "large",
+    "little": "small",
+    "tiny": "small",
+    "switched": "switch",
+    "turned": "turn",
+    "cupboard": "cabinet",  # the same piece of furniture
+    "opened": "open",
+    "closed": "close",
+}
+# head nouns that name any movable object ("the grasped object", "place the item in …")
+GENERIC_NOUNS = {"object", "item", "thing", "piece", "part"}
+# shape nouns: a box-like movable object, best one whose sides are nearly equal
+SHAPE_NOUNS = {"cube"}
+COLOURS = {
+    "red",
+    "green",
+    "blue",
+    "yellow",
+    "orange",
+    "purple",
+    "pink",
+    "brown",
+    "black",
+    "white",
+    "gray",
+    "cyan",
+    "silver",
+    "gold",
+    "beige",
+}
+SIZES = {"small", "large"}
+DETERMINERS = {
+    "the",
+    "a",
+    "an",
+    "this",
+    "that",
+    "these",
+    "those",
+    "my",
+    "your",
+    "its",
+    "their",
+    "another",
+}
+OTHER = {"another", "other"}  # "on another block": not the one already named or held
+FILLER = {
+    "please",
+    "could",
+    "would",
+    "will",
+    "you",
+    "can",
+    "kindly",
+    "robot",
+    "now",
+    "for",
+    "me",
+    "thanks",
+    "thank",
+    "go",
+    "ahead",
+    "and",
+    "then",
+    "it",
+    "them",
+    "i",
+    "want",
+    "need",
+    "like",
+    "let's",
+    "lets",
+    "us",
+    "try",
+    "just",
+    "gently",
+    "carefully",
+    "slowly",
+    "quickly",
+    "so",
+    "way",
+    "all",
+    "one",
+    "side",
+    "are",
+    "is",
+    "am",
+    "currently",
+    "still",
+    "being",
+}
+NP_FILLER = FILLER - {"can"}  # after "the", "can" is a can
+PREP_INTO = {"in", "into", "inside", "within"}
+PREP_ONTO = {"on", "onto", "atop", "upon", "over"}
+PREPS = (
+    PREP_INTO
+    | PREP_ONTO
+    | {
+        "to",
+        "from",
+        "off",
+        "with",
+        "at",
+        "by",
+        "of",
+        "toward",
+        "towards",
+        "out",
+        "up",
+        "down",
+        "away",
+        "back",
+        "under",
+        "below",
+        "beside",
+        "next",
+        "near",
+        "behind",
+        "until",
+        "using",
+    }
+)
+DIRECTIONS = {"left", "right"}
+STATES_ON = {"on", "activate", "enable", "light", "illuminate"}
+STATES_OFF = {"off", "deactivate", "disable", "dark", "extinguish"}
+OPEN = {"open", "pull", "extend"}
+CLOSE = {"close", "shut"}
+LIFT = {"lift", "raise", "pick", "grab", "grasp", "take", "hold", "elevate", "get", "remove"}
+PLACE = {
+    "put",
+    "place",
+    "drop",
+    "move",
+    "transfer",
+    "set",
+    "bring",
+    "deposit",
+    "insert",
+    "store",
+    "load",
+    "stow",
+    "carry",
+    "leave",
+}
+PUSH = {"push", "shove", "nudge", "slide", "sweep", "shift", "move"}
+ROTATE = {"rotate", "turn", "twist", "spin"}
+PRESS = {"press", "hit", "tap", "click", "depress", "push"}
+SWITCH = {"switch", "flip", "toggle", "turn", "activate", "deactivate", "enable", "disable"}
+VERBS = (
+    OPEN
+    | CLOSE
+    | LIFT
+    | PLACE
+    | PUSH
+    | ROTATE
+    | PRESS
+    | SWITCH
+    | {
+        "stack",
+        "unstack",
+        "separate",
+        "split",
+        "make",
+        "get",
+        "let",
+    }
+)
+BOUNDARY = PREPS | DIRECTIONS | DETERMINERS | {",", ".", ";", "!", "?", "and", "then"}
+
+CLAUSE = {
+    "that",
+    "which",
+    "who",
+    "where",
+    "hold",
+    "lying",
+    "should",
+    "must",
+    "be",
+    "again",
+    "completely",
+    "fully",
+    "entirely",
+    "halfway",
+    "degree",
+    "half",
+    "quarter",
+}
+NUMBERS = {
+    "one",
+    "two",
+    "three",
+    "four",
+    "five",
+    "ten",
+    "twenty",
+    "thirty",
+    "forty",
+    "forty-five",
+    "fifty",
+    "sixty",
+    "ninety",
+    "hundred",
+}
+
+
+CLAUSE_START = {",", ";", "and", "then", "to", "please"}
+PRONOUNS = {"it", "this", "that"}  # with nothing else named to move: the held object
