@@ -5,10 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mars_skills.robots import ROBOTS, RobotSpec
 from mars_skills.scene.boxes import aabb_distance_m, clip_convex, polygon_area
+from mars_skills.scene.colors import hsv
 from mars_skills.scene.geometry import GeomShapes, pose
-from mars_skills.scene.lifting import median_rows
+from mars_skills.scene.lifting import median_rows, quantile_rows
 from mars_skills.scene.memo import input_key
+from mars_skills.scene.robot_filter import arm_capsules, robot_points
+from mars_skills.scene.segmenters import _any_of
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 9, 64, 65, 1000])
@@ -109,3 +113,86 @@ def test_input_key_tells_layouts_and_values_apart() -> None:
     assert input_key((a,)) != input_key((a.reshape(3, 2),))
     assert input_key((a, 1.0)) != input_key((a, 1.0 + 1e-16 * 2))
     assert input_key(("x", a)) != input_key(("y", a))
+
+
+def _hsv_reference(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`colors.hsv` as it was: axis-1 reductions on (N, 3) floats."""
+    c = np.asarray(rgb, dtype=float) / 255.0
+    mx, mn = c.max(axis=1), c.min(axis=1)
+    delta = mx - mn
+    safe = np.where(delta > 1e-9, delta, 1.0)
+    r, g, b = c[:, 0], c[:, 1], c[:, 2]
+    h = np.where(
+        mx == r,
+        ((g - b) / safe) % 6.0,
+        np.where(mx == g, (b - r) / safe + 2.0, (r - g) / safe + 4.0),
+    )
+    h = np.where(delta > 1e-9, 60.0 * h, 0.0)
+    s = np.where(mx > 1e-9, delta / np.where(mx > 1e-9, mx, 1.0), 0.0)
+    return h, s, mx
+
+
+def test_hsv_is_the_reference() -> None:
+    rng = np.random.default_rng(3)
+    ties = rng.integers(0, 4, (4000, 3)) * 85  # equal channels: greys, black, white, ties
+    for rgb in (rng.integers(0, 256, (5000, 3)), ties, np.zeros((0, 3), dtype=int)):
+        rgb = rgb.astype(np.uint8)
+        for got, want in zip(hsv(rgb), _hsv_reference(rgb), strict=True):
+            assert got.shape == want.shape and np.array_equal(got, want)
+    rounded = np.round(rng.random((50, 3)) * 255)  # declared colours: floats
+    for got, want in zip(hsv(rounded), _hsv_reference(rounded), strict=True):
+        assert np.array_equal(got, want)
+
+
+def _robot_points_reference(
+    p: np.ndarray, robot: RobotSpec, q_rad: np.ndarray, opening_m: float, margin_m: float
+) -> np.ndarray:
+    """`robot_points` as it was: every capsule's box test on (N, 3) rows, `np.linalg.norm`."""
+    out = np.zeros(len(p), dtype=bool)
+    for c in arm_capsules(robot, np.eye(4), q_rad, opening_m, margin_m):
+        lo, hi = np.minimum(c.a, c.b) - c.radius_m, np.maximum(c.a, c.b) + c.radius_m
+        near = np.flatnonzero(np.all((p >= lo) & (p <= hi), axis=1))
+        if len(near) == 0:
+            continue
+        pc = p[near]
+        ab = c.b - c.a
+        t = (pc - c.a) @ ab / max(float(ab @ ab), 1e-12)
+        on = np.ones(len(pc), dtype=bool) if not c.flat or ab @ ab < 1e-12 else (t >= 0) & (t <= 1)
+        d = np.linalg.norm(pc - (c.a + np.clip(t, 0.0, 1.0)[:, None] * ab), axis=1)
+        out[near[on & (d <= c.radius_m)]] = True
+    return out
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_robot_points_is_the_reference(name: str) -> None:
+    rng = np.random.default_rng(4)
+    robot = ROBOTS[name]
+    for _ in range(5):
+        q_rad = rng.uniform(-np.pi, np.pi, 6)
+        p = rng.uniform(-1.0, 1.0, (4000, 3)) + [0.0, 0.0, 0.5]
+        got = robot_points(p, robot, np.eye(4), q_rad, 0.04, 0.02)
+        want = _robot_points_reference(p, robot, q_rad, 0.04, 0.02)
+        assert got.any() and np.array_equal(got, want)
+
+
+def test_any_of_is_isin() -> None:
+    rng = np.random.default_rng(5)
+    ids = rng.integers(-1, 40, (60, 80)).astype(np.int32)
+    for values in ([14], [3, 14], list(range(0, 40, 5)), list(range(0, 40, 3)), [99]):
+        assert np.array_equal(_any_of(ids, values), np.isin(ids, values))
+
+
+def test_input_key_tells_dtypes_apart() -> None:
+    a = np.zeros(3)
+    assert input_key((a,)) != input_key((a.astype(np.float32),))
+    assert input_key((a,)) == input_key((np.zeros(3),))
+    assert input_key((a, a[:2])) != input_key((a[:2], a))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 49, 50, 51, 997, 4096])
+def test_quantile_rows_is_numpy_quantile(n: int) -> None:
+    rng = np.random.default_rng(n)
+    for a in (rng.normal(size=(n, 3)), rng.integers(0, 5, (n, 3)) * 0.01, rng.normal(size=n)):
+        for q in ((0.02, 0.98), (0.005, 0.995), (0.0, 1.0), (0.5,)):
+            got, want = quantile_rows(a, q), np.quantile(a, list(q), axis=0)
+            assert got.shape == want.shape and np.array_equal(got, want)

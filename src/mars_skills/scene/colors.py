@@ -30,18 +30,21 @@ _NAMES = (
 
 def hsv(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Hue (deg, 0 … 360), saturation and value (0 … 1) of uint8 colours (N, 3)."""
-    c = np.asarray(rgb, dtype=float) / 255.0
-    mx, mn = c.max(axis=1), c.min(axis=1)
+    c = np.asarray(rgb, dtype=float).T / 255.0  # (3, N): contiguous channels
+    r, g, b = c[0], c[1], c[2]
+    mx = np.maximum(np.maximum(r, g), b)  # max and min are exact: the axis-1 reductions' numbers
+    mn = np.minimum(np.minimum(r, g), b)
     delta = mx - mn
-    safe = np.where(delta > 1e-9, delta, 1.0)
-    r, g, b = c[:, 0], c[:, 1], c[:, 2]
+    chromatic = delta > 1e-9
+    safe = np.where(chromatic, delta, 1.0)
     h = np.where(
         mx == r,
         ((g - b) / safe) % 6.0,
         np.where(mx == g, (b - r) / safe + 2.0, (r - g) / safe + 4.0),
     )
-    h = np.where(delta > 1e-9, 60.0 * h, 0.0)
-    s = np.where(mx > 1e-9, delta / np.where(mx > 1e-9, mx, 1.0), 0.0)
+    h = np.where(chromatic, 60.0 * h, 0.0)
+    lit = mx > 1e-9
+    s = np.where(lit, delta / np.where(lit, mx, 1.0), 0.0)
     return h, s, mx
 
 

@@ -211,8 +211,9 @@ def label_points(geoms: FixtureGeoms, p_world_m: np.ndarray, rgb: np.ndarray) ->
     if n == 0:
         return np.full(0, -1)
     order = np.argsort(p_world_m[:, 0])
-    ps = p_world_m[order]  # sorted by x: each box's candidates are one contiguous slice
-    xs = ps[:, 0]
+    # sorted by x: each box's candidates are one contiguous slice (np.take: fast row gathers)
+    ps = np.take(p_world_m, order, axis=0)
+    xs, ys, zs = (np.ascontiguousarray(ps[:, i]) for i in range(3))  # contiguous: fast compares
     core = np.full(n, -1)  # in sorted order until the end
     band = np.full(n, -1)
     pending: list[tuple[int, np.ndarray, np.ndarray]] = []
@@ -222,23 +223,23 @@ def label_points(geoms: FixtureGeoms, p_world_m: np.ndarray, rgb: np.ndarray) ->
     ends = np.searchsorted(xs, geoms.hi_m[:, 0]).tolist()
     for k in sorted(range(len(geoms.owner)), key=lambda k: bool(moving[k])):
         i0, i1 = starts[k], ends[k]
-        pc = ps[i0:i1]
+        y, z = ys[i0:i1], zs[i0:i1]
         lo, hi = geoms.lo_m[k], geoms.hi_m[k]
-        sel = (pc[:, 1] >= lo[1]) & (pc[:, 1] <= hi[1]) & (pc[:, 2] >= lo[2]) & (pc[:, 2] <= hi[2])
+        sel = (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
         cand = np.flatnonzero(sel) + i0
         if len(cand) == 0:
             continue
-        in_core, in_band = geoms.margins(k, ps[cand])
+        in_core, in_band = geoms.margins(k, np.take(ps, cand, axis=0))
         own = cand[in_core]
         core[own] = geoms.owner[k]
         pending.append((k, own[:: max(1, len(own) // HUE_SAMPLE)], cand[in_band & ~in_core]))
     out = np.full(n, -1)
     if not pending:
         return out
-    rgb_s = rgb[order]
+    rgb_s = np.take(rgb, order, axis=0)
     h, s, v = (np.zeros(n) for _ in range(3))
     todo = np.concatenate([np.concatenate([c, b]) for _, c, b in pending])
-    h[todo], s[todo], v[todo] = hsv(rgb_s[todo])
+    h[todo], s[todo], v[todo] = hsv(np.take(rgb_s, todo, axis=0))
     for k, own, near in pending:
         near = near[(core[near] < 0) & (band[near] < 0)]
         if len(near) == 0:

@@ -28,6 +28,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from mars_skills.scene.colors import ACHROMATIC_S, DARK_V, hsv
+from mars_skills.scene.lifting import median_rows, quantile_rows
 
 HUE_SCALE_DEG = 30.0
 COLOR_GATE = 1.5
@@ -80,15 +81,15 @@ class Cluster:
         cls, members: np.ndarray, p: np.ndarray, h: np.ndarray, s: np.ndarray, v: np.ndarray
     ) -> Cluster:
         """From point indices (M,) into world points p (N, 3) and their hsv (N,) each."""
-        pts = p[members]
-        lo, hi = np.quantile(pts, [0.02, 0.98], axis=0)
+        pts = np.take(p, members, axis=0)
+        lo, hi = quantile_rows(pts, (0.02, 0.98))  # np.quantile's numbers, cheaper
         ext = np.sort(hi - lo)[::-1]
         chroma = (s[members] >= ACHROMATIC_S) & (v[members] >= DARK_V)
         hue = None
         if chroma.any():
             a = np.radians(h[members][chroma])
             hue = float(np.degrees(np.arctan2(np.sin(a).sum(), np.cos(a).sum())) % 360.0)
-        sat = float(np.median(s[members]))
+        sat = float(median_rows(s[members]))  # np.median's number, without its checks
         return cls(members, hue, float(chroma.mean()), ext, pts, sat)
 
 

@@ -53,7 +53,7 @@ def lift_pixels(frame: CameraFrame, pixel: np.ndarray) -> tuple[np.ndarray, np.n
     ok = np.isfinite(depth) & (depth > 0)
     pixel, depth = pixel[ok], depth[ok]
     h, w = frame.depth_m.shape
-    p_cam = pixel_rays(frame.K, h, w)[pixel] * depth[:, None]
+    p_cam = np.take(pixel_rays(frame.K, h, w), pixel, axis=0) * depth[:, None]  # rows, fast
     T = frame.T_world_camera
     return p_cam @ T[:3, :3].T + T[:3, 3], pixel
 
@@ -71,7 +71,11 @@ def lift_segments(
         sel = flat >= 0 if lookup is None else np.take(lookup, flat + 1, mode="clip")
         pixel = np.flatnonzero(sel)
         p, pixel = lift_pixels(frame, pixel)
-        rgb = frame.rgb.reshape(-1, 3)[pixel] if frame.rgb.size else np.zeros((len(p), 3), np.uint8)
+        rgb = (
+            np.take(frame.rgb.reshape(-1, 3), pixel, axis=0)
+            if frame.rgb.size
+            else np.zeros((len(p), 3), np.uint8)
+        )
         parts.append((p, rgb, flat[pixel], np.full(len(p), ci), pixel))
     if not parts:
         empty = np.zeros(0, dtype=int)
@@ -111,3 +115,25 @@ def median_rows(a: np.ndarray) -> np.ndarray:
     lo, hi = (n - 1) // 2, n // 2
     part = np.partition(a, hi if lo == hi else (lo, hi), axis=0)
     return np.asarray(part[hi] if lo == hi else (part[lo] + part[hi]) / 2)
+
+
+def quantile_rows(a: np.ndarray, q: tuple[float, ...]) -> np.ndarray:
+    """`np.quantile(a, q, axis=0)` (its default "linear" method) of finite values (N ≥ 1
+    rows) at quantiles `q` in 0 … 1: the same order statistics and interpolation steps,
+    without its per-call checks. Shape (len(q),) + a.shape[1:]."""
+    n = len(a)
+    virtual = (n - 1) * np.asarray(q, dtype=float)
+    below = np.floor(virtual)
+    above = below + 1
+    last = virtual >= n - 1  # at the end: the largest value
+    below[last] = -1
+    above[last] = -1
+    i_below, i_above = below.astype(np.intp), above.astype(np.intp)
+    gamma = (virtual - i_below).reshape((-1,) + (1,) * (a.ndim - 1))
+    kth = sorted({int(k) % n for k in (*i_below.tolist(), *i_above.tolist())})
+    part = np.partition(a, kth, axis=0)
+    lo, hi = part[i_below], part[i_above]
+    diff = hi - lo
+    out = lo + diff * gamma
+    np.subtract(hi, diff * (1 - gamma), out=out, where=gamma >= 0.5)
+    return np.asarray(out)

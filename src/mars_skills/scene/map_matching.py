@@ -146,7 +146,7 @@ class MapMatcher:
         if self.robot is not None:
             idx = idx[
                 ~robot_points(
-                    p[idx],
+                    p,
                     self.robot,
                     self.T_world_base,
                     obs.proprio.q_rad,
@@ -157,25 +157,29 @@ class MapMatcher:
         lap("lift_and_arm")
         if len(idx) == 0:
             return Segmentation({}, {}, reason="nothing above the floor but the arm")
+        p_idx = np.take(p, idx, axis=0)  # row gathers: np.take is the indexing, faster
         if self.offset is None:
-            self._locate_fixtures(p[idx])
+            self._locate_fixtures(p_idx)
             lap("fixture_offset")
-        fixture = label_points(self.geoms, p[idx], rgb[idx])
+        fixture = label_points(self.geoms, p_idx, np.take(rgb, idx, axis=0))
         key = np.full(len(p), -1)
         segments: dict[int, SegmentInfo] = {}
-        for f in np.unique(fixture[fixture >= 0]):
-            name = self.geoms.names[int(f)]
-            k = len(segments)
+        on = fixture >= 0
+        seen = np.unique(fixture[on])
+        key_of = np.full(len(self.geoms.names), -1)  # fixture index -> its key, in index order
+        key_of[seen] = np.arange(len(seen))
+        for k, f in enumerate(seen.tolist()):
+            name = self.geoms.names[f]
             segments[k] = SegmentInfo(k, self.map.objects[name].label, object_name=name)
-            key[idx[fixture == f]] = k
+        key[idx[on]] = key_of[fixture[on]]
         rest = idx[fixture < 0]
         lap("fixtures")
         self._free_objects(p, rgb, rest, key, segments)
         lap("objects")
         has = key >= 0
         lifted = LiftedPoints(
-            p[has],
-            rgb[has],
+            np.compress(has, p, axis=0),
+            np.compress(has, rgb, axis=0),
             key[has],
             lifted_all.camera[has],
             lifted_all.pixel[has],
@@ -256,12 +260,12 @@ class MapMatcher:
         cfg, px = self.config, float(self.config.stride**2)
         if len(rest) == 0:
             return
-        h, s, v = hsv(rgb[rest])
+        h, s, v = hsv(np.take(rgb, rest, axis=0))
         hh, ss, vv = (np.zeros(len(p)) for _ in range(3))
         hh[rest], ss[rest], vv[rest] = h, s, v
         gcfg = GeometricConfig(min_object_points=max(2, int(cfg.min_anonymous_px / px)))
         clusters: list[Cluster] = []
-        comp = _sparse_components(p[rest], self.geometric.voxel_m)
+        comp = _sparse_components(np.take(p, rest, axis=0), self.geometric.voxel_m)
         big = np.bincount(comp) * px >= cfg.min_cluster_px  # specks of noise go first
         kept = np.flatnonzero(big[comp])
         for sub in group_by_key(comp[kept]).values():
@@ -373,11 +377,16 @@ def _lift_strided(
         ok = np.flatnonzero(np.isfinite(depth) & (depth > 0))
         valid += len(ok)
         T = f.T_world_camera
-        z = (rays[ok] @ T[2, :3]) * depth[ok] + T[2, 3]  # world height first: drop the floor
-        ok = ok[z > min_z_m]
-        p = (rays[ok] * depth[ok, None]) @ T[:3, :3].T + T[:3, 3]
-        pixel = pixel[ok]
-        rgb = f.rgb.reshape(-1, 3)[pixel] if f.rgb.size else np.zeros((len(p), 3), np.uint8)
+        rays_ok, depth_ok = np.take(rays, ok, axis=0), depth[ok]
+        z = (rays_ok @ T[2, :3]) * depth_ok + T[2, 3]  # world height first: drop the floor
+        above = z > min_z_m
+        p = (np.compress(above, rays_ok, axis=0) * depth_ok[above, None]) @ T[:3, :3].T + T[:3, 3]
+        pixel = pixel[ok[above]]
+        rgb = (
+            np.take(f.rgb.reshape(-1, 3), pixel, axis=0)
+            if f.rgb.size
+            else np.zeros((len(p), 3), np.uint8)
+        )
         parts.append((p, rgb, np.full(len(p), len(names)), pixel))
         names.append(name)
         shapes.append((hgt, wid))

@@ -20,6 +20,8 @@ import numpy as np
 
 T = TypeVar("T")
 
+_LAYOUTS: dict[tuple[np.dtype, tuple[int, ...]], str] = {}  # (dtype, shape) -> its key text
+
 
 def input_key(inputs: Sequence[np.ndarray | float | bool | str]) -> bytes:
     """The exact identity of some inputs: each array's dtype, shape and bytes (C order),
@@ -29,7 +31,13 @@ def input_key(inputs: Sequence[np.ndarray | float | bool | str]) -> bytes:
     data: list[bytes] = []
     for x in inputs:
         if isinstance(x, np.ndarray):
-            meta.append(f"{x.dtype.str}{x.shape}")
+            layout = (x.dtype, x.shape)
+            text = _LAYOUTS.get(layout)
+            if text is None:  # formatting is most of a small array's cost: remember it
+                text = _LAYOUTS[layout] = f"{x.dtype.str}{x.shape}"
+                if len(_LAYOUTS) > 4096:
+                    _LAYOUTS.clear()
+            meta.append(text)
             data.append(x.tobytes())
         else:
             meta.append(repr(x))

@@ -290,7 +290,7 @@ class Perception:
                 seen.append(self._fixture(mo, lifted, idx, cam_pos, n, per_cam, colour))
                 t_art += time.perf_counter() - t0
             elif idx is not None:
-                pts = lifted.p_world_m[idx]
+                pts = np.take(lifted.p_world_m, idx, axis=0)
                 view = view_direction_xy(pts, lifted, idx, cams)
                 seen.append(self._movable(info, mo, pts, view, n, per_cam, seg.depth_noise_m))
         self._carry(seen)
@@ -359,7 +359,7 @@ class Perception:
         """(shape, source, label, caption, top open) of `_movable`: all it derives from the
         points."""
         if mo is not None:  # named objects: drop stray pixels; clusters are clean already
-            pts = pts[inlier_mask(pts)]
+            pts = np.compress(inlier_mask(pts), pts, axis=0)  # pts[mask], faster
         box = None
         if mo is not None and self.config.object_models:
             top_m = robust_top(pts[:, 2], noise_m) if noise_m > NOISY_DEPTH_M else None
@@ -393,7 +393,8 @@ class Perception:
         state = light = None
         art = mo.articulation
         if art is not None and idx is not None:
-            pts, cam = lifted.p_world_m[idx], cam_pos[lifted.camera[idx]]
+            pts = np.take(lifted.p_world_m, idx, axis=0)  # row gathers: faster than [idx]
+            cam = np.take(cam_pos, lifted.camera[idx], axis=0)
             state = self._fits.get(
                 mo.name,
                 (art.T_world_rest, pts, cam),
@@ -408,7 +409,7 @@ class Perception:
                 box, parts = mo.geometry_at(art.T_world_part(state.value))
         if mo.light is not None and idx is not None:
             lit = idx[colour[lifted.camera[idx]]]
-            light = estimate_light(mo.light, lifted.rgb[lit]) if len(lit) else None
+            light = estimate_light(mo.light, np.take(lifted.rgb, lit, axis=0)) if len(lit) else None
         shape = NodeShape("", box, parts, False, mo.subject)
         return _Seen(
             mo.name,

@@ -96,24 +96,26 @@ def robot_points(
         & (z >= lo_all[2])
         & (z <= hi_all[2])
     )
-    pc = p_world_m[cand]
+    xc, yc, zc = x[cand], y[cand], z[cand]  # contiguous: fast comparisons
     for c in caps:
         lo, hi = np.minimum(c.a, c.b) - c.radius_m, np.maximum(c.a, c.b) + c.radius_m
         inside = (
-            (pc[:, 0] >= lo[0])
-            & (pc[:, 0] <= hi[0])
-            & (pc[:, 1] >= lo[1])
-            & (pc[:, 1] <= hi[1])
-            & (pc[:, 2] >= lo[2])
-            & (pc[:, 2] <= hi[2])
+            (xc >= lo[0])
+            & (xc <= hi[0])
+            & (yc >= lo[1])
+            & (yc <= hi[1])
+            & (zc >= lo[2])
+            & (zc <= hi[2])
         )
         near = cand[inside]
         if len(near) == 0:
             continue
-        p = p_world_m[near]
+        p = np.take(p_world_m, near, axis=0)  # p_world_m[near], faster
         ab = c.b - c.a
         t = (p - c.a) @ ab / max(float(ab @ ab), 1e-12)
         on = np.ones(len(p), dtype=bool) if not c.flat or ab @ ab < 1e-12 else ((t >= 0) & (t <= 1))
-        d = np.linalg.norm(p - (c.a + np.clip(t, 0.0, 1.0)[:, None] * ab), axis=1)
+        e = p - (c.a + np.clip(t, 0.0, 1.0)[:, None] * ab)
+        e *= e
+        d = np.sqrt(e[:, 0] + e[:, 1] + e[:, 2])  # np.linalg.norm(axis=1)'s numbers, cheaper
         out[near[on & (d <= c.radius_m)]] = True
     return out

@@ -86,7 +86,7 @@ class SimSegmenter:
                 continue
             ids = np.asarray(seg, dtype=np.int32)
             if robot_ids:
-                ids = np.where(np.isin(ids, robot_ids), np.int32(-1), ids)
+                ids = np.where(_any_of(ids, robot_ids), np.int32(-1), ids)
             masks[name] = ids
         if not masks:
             return Segmentation(
@@ -98,6 +98,17 @@ class SimSegmenter:
             if n != ROBOT_NODE
         }
         return Segmentation(masks, segments)
+
+
+def _any_of(ids: np.ndarray, values: list[int]) -> np.ndarray:
+    """`np.isin(ids, values)`; for a few values (an arm is one or a few bodies) as
+    comparisons, several times faster than isin's general path."""
+    if len(values) > 8:
+        return np.isin(ids, values)
+    out = ids == values[0]
+    for v in values[1:]:
+        out |= ids == v
+    return out
 
 
 def make_segmenter(name: str, **kwargs: object) -> Segmenter:

@@ -127,7 +127,7 @@ def top_is_open(points_m: np.ndarray, box: YawBox) -> bool:
     nx, ny = (int(e // CELL_M) - 2 for e in box.extents_m[:2])
     if nx < 1 or ny < 1:
         return False
-    top = points_m[points_m[:, 2] >= box.top_m - TOP_SLAB_M]
+    top = np.compress(points_m[:, 2] >= box.top_m - TOP_SLAB_M, points_m, axis=0)
     q = (top - box.center_m) @ box.R_world_box
     i = np.floor((q[:, 0] + box.extents_m[0] / 2) / CELL_M).astype(int) - 1
     j = np.floor((q[:, 1] + box.extents_m[1] / 2) / CELL_M).astype(int) - 1
