@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from collections import Counter
 
 import numpy as np
@@ -142,10 +141,7 @@ def test_the_shipped_chains_are_the_generators_for_some_states(generated):
         assert [c.tasks for c in got] == want
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(
-    not os.environ.get("MARS_SLOW_TESTS"), reason="minutes: set MARS_SLOW_TESTS=1 to run"
-)
+@pytest.mark.slow  # about 3 min: the whole draw
 def test_regenerating_gives_the_shipped_file():
     assert chains_document(generate(1000)) == chains_file().read_text(encoding="utf-8")
 

@@ -48,7 +48,7 @@ class _Doc(BaseModel):
 
 MAX_JSON_DEPTH = 64
 """Deepest nesting a skill or plan document may have (a real one is under 10 levels)."""
-GRASP_SIDES = ("top", "front", "back", "left", "right")
+GRASP_SIDES = ("top", "front", "back", "left", "right", "rim")
 """Grasp candidates taken from the target's perceived box (besides the `facing` forms)."""
 FACING = "facing"
 _FACING_RE = re.compile(r"^facing(?P<turn>[+-]\d+(?:\.\d+)?)?(?:/(?P<step>\d+(?:\.\d+)?))?$")
@@ -102,12 +102,15 @@ class GraspChoice(_Doc):
     at a box's face centres); the approach is horizontal, toward the object's axis.
     `pitch_deg` tilts a side grasp's approach downward (positive) about the grasp point, for
     an arm that cannot hold its tool horizontal there; a suction cup seals only as far as its
-    lip follows the tilt, so keep it small.
+    lip follows the tilt, so keep it small. `rim` (perceived only for an open top and a
+    parallel gripper) comes down onto the rim facing the robot and pinches the wall, one
+    finger inside it (`scene/rim.py`).
     """
 
     candidate: str = Field(
         "top",
-        description="grasp candidate name: top, front, left, right, back, or "
+        description="grasp candidate name: top, front, left, right, back, rim (a pinch "
+        "across an open top's wall, one finger inside), or "
         "facing[+|-TURN][/STEP] (degrees around the object from the side facing the robot, "
         "+ toward the robot's left; STEP snaps to faces every STEP degrees from the box faces)",
     )

@@ -18,6 +18,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from mars_skills.agents.goals import goal_reached, step_kind, step_succeeded, turn_commanded_deg
+from mars_skills.agents.grasp_search import (
+    adapt_pick,
+    adapt_place,
+    family_variants,
+    place_variants,
+)
 from mars_skills.agents.intent import GroundingError, Intent, ground
 from mars_skills.agents.protocol import (
     HistoryEntry,
@@ -172,8 +178,12 @@ class OfflinePlanner:
         kind = step_kind(want)
         if kind == "pick" and (why := ungraspable(ctx.graph, want.target_object)):
             return Stop(reason=why, failed=True)
-        if kind == "pick" and (out := self._slide_out_first(ctx, intent, want)) is not None:
-            return out
+        if kind == "pick":
+            want = adapt_pick(want, ctx.graph)  # a grasp family the shape needs
+            if (out := self._slide_out_first(ctx, intent, want)) is not None:
+                return out
+        elif kind == "place":
+            want = adapt_place(want, ctx.graph)  # the object held off the TCP
         fails = 0
         for h in reversed(ctx.history):
             if h.outcome == "success" or step_kind(h.skill) != kind:
@@ -372,6 +382,8 @@ class OfflineMonitor:
             with contextlib.suppress(ValueError):  # a variant outside the schema is skipped
                 out.append(Skill.model_validate(d))
 
+        if kind == "pick":
+            out.extend(family_variants(skill, graph, why))
         cand = doc["grasp_pose"]["candidate"]
         open_top = node is not None and any("open top" in g.reason for g in node.grasps)
         others = [g.name for g in (node.grasps if node else ()) if g.name != cand and g.score > 0]
@@ -437,6 +449,7 @@ class OfflineMonitor:
             hp["max_speed_m_s"] = round(max(0.05, 0.6 * hp.get("max_speed_m_s", 0.25)), 3)
             variant("slower", {"controller": {**doc["controller"], "hyperparameters": hp}})
         if kind == "place":
+            out.extend(place_variants(skill, graph, why))  # a release point it can get to
             for dz in (0.03, -0.02, 0.06):
                 variant(f"drop_{dz:+.2f}", {"controller": _shift_place(doc, dz)})
         strong, weak = out[: len(out) // 2], out[len(out) // 2 :]
@@ -457,7 +470,11 @@ def _disturbed(ctx: MonitorContext) -> bool:
 
 
 # what the grasp candidates say when the gripper itself cannot take a face (scene/grasps.py)
-_GRIPPER_LIMITS = ("wider than the gripper opens", "narrower than the suction cup needs")
+_GRIPPER_LIMITS = (
+    "wider than the gripper opens",
+    "narrower than the suction cup needs",
+    "cannot pinch its wall",
+)
 CLEARLY_M = 0.01  # beyond perception's size error: wider than the fingers open by this
 
 
@@ -477,7 +494,8 @@ def ungraspable(graph: SceneGraph, target: str) -> str | None:
     # perception's box is conservative by a few mm (a mug measured 8.1 cm is taken by fingers
     # that open 8.5): give up only when every face is clearly out of the gripper's range
     fingers = graph.robot is not None and graph.robot.gripper == "parallel"
-    if fingers and min(g.width_m for g in limits) < PARALLEL_OPENING_M + CLEARLY_M:
+    across = [g.width_m for g in limits if g.name != "rim"]  # a rim's width is its wall's
+    if fingers and across and min(across) < PARALLEL_OPENING_M + CLEARLY_M:
         return None
     gripper = graph.robot.gripper if graph.robot is not None else "this"
     reasons = "; ".join(sorted({f"{g.name}: {g.reason}" for g in limits}))

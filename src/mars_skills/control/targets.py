@@ -5,7 +5,8 @@ y is the axis a parallel gripper closes along; x = y × z. The sign of y is fixe
 the grasp frame mean the same on every source of candidates (`canonical_grasp`): for a side
 grasp y points up; for a top grasp y points to the robot's left. Candidates are computed from a
 node's box, seen from the robot: "top" approaches downward; "front" is the face turned towards
-the robot's base, "back" the opposite one; "left"/"right" the faces on the robot's left/right.
+the robot's base, "back" the opposite one; "left"/"right" the faces on the robot's left/right;
+"rim" comes down onto an open top's rim facing the robot, fingers closing across the wall.
 
 "facing[±TURN][/STEP]" (`skill.parse_facing`) places a side grasp relative to the robot
 instead of the box yaw: the face normal starts at the horizontal direction from the object's
@@ -111,6 +112,23 @@ def _facing_frame(node: BoxNode, facing: FacingSide, p_world_base: np.ndarray) -
     return canonical_grasp(T, p_world_base)
 
 
+def _rim_frame(node: BoxNode, p_world_base: np.ndarray) -> np.ndarray:
+    """T_world_grasp (4, 4) of a rim pinch when perception offers none (its own candidate,
+    `scene/rim.py`, aims at the shoulder): down onto the rim facing the base, `RIM_INSET_M`
+    in from the footprint's inscribed ellipse, fingers closing radially."""
+    from mars_skills.scene.boxes import YawBox
+    from mars_skills.scene.rim import rim_pose
+
+    box = YawBox(
+        np.asarray(node.centroid_m, float), np.asarray(node.extents_m, float), node.yaw_rad
+    )
+    p, approach, finger = rim_pose(box, np.asarray(p_world_base, float)[:3])
+    T = np.eye(4)
+    T[:3, :3] = _frame(approach, finger)
+    T[:3, 3] = p
+    return canonical_grasp(T, p_world_base)
+
+
 def grasp_frame(node: BoxNode, candidate: str, p_world_base: np.ndarray) -> np.ndarray:
     """T_world_grasp (4, 4) of a box-derived candidate; TargetError for an unknown name."""
     try:
@@ -136,6 +154,8 @@ def grasp_frame(node: BoxNode, candidate: str, p_world_base: np.ndarray) -> np.n
         T[:3, :3] = _frame(np.array([0.0, 0.0, -1.0]), y_hint)
         T[:3, 3] = c + [0.0, 0.0, half[2]]
         return canonical_grasp(T, p_world_base)
+    if candidate == "rim":
+        return _rim_frame(node, p_world_base)
     to_robot = np.asarray(p_world_base, float)[:3] - c
     to_robot[2] = 0.0
     if np.linalg.norm(to_robot) < 1e-6:

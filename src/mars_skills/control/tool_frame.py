@@ -26,6 +26,10 @@ import numpy as np
 
 from mars_skills.robots import RobotSpec
 
+PARALLEL_GRASP_DEPTH_M = 0.02
+"""How far (m) parallel fingers' pad centre goes past the grasped surface (at most half the
+object's depth along the approach)."""
+
 
 def _rz(theta: float) -> np.ndarray:
     c, s = math.cos(theta), math.sin(theta)
@@ -48,7 +52,9 @@ class ToolFrameAdapter:
         # finger axis, so R_tool_tcp is the identity; a user's arm sets its own here.
         if robot.gripper == "vacuum":
             return ToolFrameAdapter(R_tool_tcp=np.eye(3), symmetry="continuous")
-        return ToolFrameAdapter(R_tool_tcp=np.eye(3), symmetry="half_turn", grasp_depth_m=0.02)
+        return ToolFrameAdapter(
+            R_tool_tcp=np.eye(3), symmetry="half_turn", grasp_depth_m=PARALLEL_GRASP_DEPTH_M
+        )
 
     def grasp_depth(self, object_depth_m: float) -> float:
         """Depth (m) of the grasp point below the surface for an object this deep."""

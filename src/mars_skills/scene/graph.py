@@ -20,7 +20,7 @@ from mars_skills.scene.relation import BINARY_PREDICATES, Relation, StatePredica
 SCHEMA_VERSION: Literal[1] = 1
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
-GraspName = Literal["top", "front", "left", "right"]
+GraspName = Literal["top", "front", "left", "right", "rim"]
 NodeSource = Literal["observed", "model", "map", "truth"]
 ArticulationKind = Literal[
     "pull_out", "side_slide", "push_toggle", "level_toggle", "slide", "hinge"

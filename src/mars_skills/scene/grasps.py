@@ -1,4 +1,4 @@
-"""Grasp candidates per object — top, front, left, right — ranked for the current embodiment.
+"""Grasp candidates per object — top, front, left, right; rim — ranked for the current embodiment.
 
 "left"/"right"/"front" are the box faces facing the robot's left (base +y), right and the robot
 itself (base -x); "top" comes down along -z. A candidate is the TCP pose at contact: tool z
@@ -10,7 +10,8 @@ distance from the approach path (2 … 15 cm out) to every other object's parts.
 
 score = 0 when infeasible or unreachable, else 0.5·reach margin + 0.5·clearance, where reach
 margin = clip((reach - distance) / (0.3 reach), 0, 1) and clearance = clip(clearance / 5 cm,
-0, 1). Candidates come best first.
+0, 1). An open top also gets a "rim" candidate for fingers (scene/rim.py). Candidates come
+best first.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 from mars_skills.robots import RobotSpec
 from mars_skills.scene.boxes import YawBox, aabb_distance_m
 from mars_skills.scene.graph import GraspCandidate, GraspName
+from mars_skills.scene.rim import rim_candidate, rim_pose
 
 PREGRASP_M = 0.10
 CORRIDOR_M = np.linspace(0.02, 0.15, 6)
@@ -216,6 +218,13 @@ def grasp_candidates(
                 score=round(score, 4),
                 reason=reason,
             )
+        )
+    if top_open and emb.gripper != "vacuum":  # fingers may pinch the wall (scene/rim.py)
+        p, approach, finger = rim_pose(box, emb.p_world_shoulder_m)
+        (clear,) = _clearances([(p, approach)], obstacles)
+        quat = _frame(approach, finger)
+        out.append(
+            rim_candidate(box, emb.p_world_shoulder_m, emb.reach_m, PARALLEL_OPENING_M, clear, quat)
         )
     out.sort(key=lambda g: -g.score)
     return tuple(out)
