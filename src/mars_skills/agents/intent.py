@@ -566,6 +566,18 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
     )
 
 
+def direction_said(text: str) -> Direction:
+    """The way `text` says to move or set something: "left"/"right" when it names one side
+    only, else "off"/"on" by its state words, else "" (a remembered skill's instruction,
+    compared with a new intent's direction before the skill is reused)."""
+    has = set(tokens(text))
+    if ("left" in has) != ("right" in has):
+        return "left" if "left" in has else "right"
+    if has & STATES_OFF:
+        return "off"
+    return "on" if has & STATES_ON else ""
+
+
 def _hollow(graph: SceneGraph, oid: str) -> bool:
     """Whether perception sees an open top on `oid` (a container to put things into)."""
     node = graph.node(oid)

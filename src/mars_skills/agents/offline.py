@@ -24,7 +24,7 @@ from mars_skills.agents.grasp_search import (
     family_variants,
     place_variants,
 )
-from mars_skills.agents.intent import GroundingError, Intent, ground
+from mars_skills.agents.intent import GroundingError, Intent, direction_said, ground
 from mars_skills.agents.protocol import (
     HistoryEntry,
     MonitorContext,
@@ -105,16 +105,47 @@ INSIDE_DEPTH = 0.3  # a top grasp deeper than this share of the object's height 
 SAME_HEIGHT = 0.3  # a place is reused for an object whose height differs by at most this share
 
 
+# families whose one skill is the whole act (not a pick or a place that others share)
+_ACTING = {
+    "push",
+    "rotate",
+    "slide_door",
+    "open_drawer",
+    "close_drawer",
+    "press_button",
+    "switch_light",
+}
+
+
+def _family_of(skill: Skill, graph: SceneGraph) -> str | None:
+    """The family of the instruction `skill` was learned for, read in this scene; None when
+    it names what this scene does not have."""
+    try:
+        return ground(skill.provenance.instruction, graph).family
+    except GroundingError:
+        return None
+
+
 def _fits(
     skill: Skill,
     intent: Intent,
     graph: SceneGraph,
     learned_extents: tuple[float, float, float] | None,
 ) -> bool:
-    """Whether a remembered skill can mean the same for this instruction's objects: a grasp
+    """Whether a remembered skill can mean the same for this instruction's objects: one
+    learned for the other direction (left/right, on/off) never; a grasp
     into an open top only for another open-topped object, a place only onto the destination
     it was learned for and with an object of about the same height (its lowering distance is
     fixed in its waypoints)."""
+    if intent.direction:  # a turn, push or slide learned one way is no skill for the other
+        learned = direction_said(skill.provenance.instruction)
+        if learned and learned != intent.direction:
+            return False
+    # a push is no slide of a door, a turn no press: only pick and place steps carry over
+    # between families (a pick learned for a place serves a lift)
+    was = _family_of(skill, graph)
+    if was is not None and was != intent.family and {was, intent.family} & _ACTING:
+        return False
     node = graph.node(intent.target)
     kind = step_kind(skill)
     g = skill.grasp_pose
