@@ -159,16 +159,9 @@ def _failed(skill_name: str) -> ExecutionReport:
     )
 
 
-@pytest.mark.parametrize(("moved_m", "reset"), [(0.0, False), (0.03, True)])
-def test_repeated_failures_ask_for_a_reset_only_when_they_disturbed_the_scene(moved_m, reset):
-    before = _scene(clearance=0.2)
-    after = _scene(block_y=0.1 - moved_m, clearance=0.2)
-    skill = pick(Intent("lift", "cube_a", text="lift the red block"), before, "ur10e")
-    history = tuple(
-        HistoryEntry(skill, "safety_stop", "failure", "safety stop", None)
-        for _ in range(RESET_AFTER)
-    )
-    ctx = MonitorContext(
+def _failed_lift(skill, before, after, history, reset_allowed: bool = True) -> MonitorContext:
+    """The monitor's view of a lift of the red block stopped by contact force."""
+    return MonitorContext(
         "lift the red block",
         skill,
         _failed(skill.name),
@@ -180,6 +173,39 @@ def test_repeated_failures_ask_for_a_reset_only_when_they_disturbed_the_scene(mo
         "ur10e",
         "parallel",
         history=history,
+        reset_allowed=reset_allowed,
     )
-    verdict = OfflineMonitor(seed=0).evaluate(ctx)
+
+
+@pytest.mark.parametrize(("moved_m", "reset"), [(0.0, False), (0.03, True)])
+def test_repeated_failures_ask_for_a_reset_only_when_they_disturbed_the_scene(moved_m, reset):
+    before = _scene(clearance=0.2)
+    after = _scene(block_y=0.1 - moved_m, clearance=0.2)
+    skill = pick(Intent("lift", "cube_a", text="lift the red block"), before, "ur10e")
+    history = tuple(
+        HistoryEntry(skill, "safety_stop", "failure", "safety stop", None)
+        for _ in range(RESET_AFTER)
+    )
+    verdict = OfflineMonitor(seed=0).evaluate(_failed_lift(skill, before, after, history))
     assert verdict.outcome == "failure" and verdict.reset is reset
+
+
+def test_a_run_that_allows_no_reset_gets_a_refinement_instead():
+    """An LH-MTLC subtask allows no reset: the monitor that would ask for one (the failures
+    disturbed the scene) keeps refining instead, and says so in no verdict's reset."""
+    before = _scene(clearance=0.2)
+    after = _scene(block_y=0.07, clearance=0.2)
+    skill = pick(Intent("lift", "cube_a", text="lift the red block"), before, "ur10e")
+    history = tuple(
+        HistoryEntry(skill, "safety_stop", "failure", "safety stop", None)
+        for _ in range(RESET_AFTER)
+    )
+
+    def verdict(allowed: bool):
+        ctx = _failed_lift(skill, before, after, history, reset_allowed=allowed)
+        return OfflineMonitor(seed=0).evaluate(ctx)
+
+    assert verdict(True).reset is True
+    held_back = verdict(False)
+    assert held_back.outcome == "failure" and held_back.reset is False
+    assert held_back.refined is not None

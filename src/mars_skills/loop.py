@@ -269,6 +269,7 @@ def run_loop(
                     gripper,
                     step,
                     history,
+                    reset_allowed=config.reset,
                 )
                 scored: dict[str, Any] = {}
                 if monitor is not None and task is not None:  # scoring only: no agent sees it
@@ -361,6 +362,7 @@ def _judge(
     gripper: str,
     step: int,
     history: list[HistoryEntry],
+    reset_allowed: bool = True,
 ) -> Verdict:
     """The monitor's verdict; without a monitor, the executor's own status decides and
     nothing is refined (the paper's planner-only baselines)."""
@@ -380,5 +382,6 @@ def _judge(
         gripper,
         step,
         tuple(history),
+        reset_allowed=reset_allowed,
     )
     return monitor.evaluate(ctx)

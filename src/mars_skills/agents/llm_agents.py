@@ -256,6 +256,10 @@ class LLMMonitor(_ModelAgent):
             "scene graph AFTER:\n" + ctx.graph_after.to_prompt_text(),
             "difference: " + ctx.diff.model_dump_json(),
         ]
+        if not ctx.reset_allowed:
+            parts.append(
+                "This run allows no reset (a chain's subtask): answer reset false and refine."
+            )
         for label, img in (("image before:", ctx.image_before), ("image after:", ctx.image_after)):
             if img is not None and img.size:
                 parts += [label, ImagePart.from_array(img)]

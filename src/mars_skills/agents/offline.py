@@ -324,7 +324,9 @@ class OfflineMonitor:
         # after repeated failures a fresh scene helps only if they disturbed it: failures
         # that left the target where it was would meet the same scene again, and a run that
         # allows no reset (a chain's subtask) would end for nothing
-        reset = self._ruined(ctx) or (fails >= RESET_AFTER and _disturbed(ctx))
+        reset = ctx.reset_allowed and (
+            self._ruined(ctx) or (fails >= RESET_AFTER and _disturbed(ctx))
+        )
         return Verdict(outcome="failure", feedback=why, refined=refined, reset=reset)
 
     # ------------------------------------------------------------------ diagnosis

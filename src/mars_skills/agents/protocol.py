@@ -94,6 +94,9 @@ class MonitorContext:
     gripper: str
     attempt: int = 0  # skills executed so far in this trial
     history: Sequence[HistoryEntry] = field(default_factory=tuple)
+    # False when this run allows no reset (an LH-MTLC chain's subtask): asking for one
+    # ends the attempt, so a monitor keeps refining instead
+    reset_allowed: bool = True
 
 
 class Planner(Protocol):
