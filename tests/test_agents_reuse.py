@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import pytest
 
-from mars_skills.agents.intent import direction_said, ground
+from mars_skills.agents.intent import ground
 from mars_skills.agents.offline import _fits
 from mars_skills.agents.templates import first_skill
+from mars_skills.agents.words import direction_said
 
 
 @pytest.fixture(scope="module")

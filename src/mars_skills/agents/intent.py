@@ -69,8 +69,10 @@ from mars_skills.agents.words import (
     STATES_OFF,
     STATES_ON,
     SWITCH,
-    VARIANTS,
     VERBS,
+    fold,
+    singular,
+    tokens,
 )
 from mars_skills.scene.graph import ObjectNode, SceneGraph, UnseenObject
 
@@ -111,25 +113,6 @@ class GroundingError(ValueError):
     """The instruction names nothing in the scene, or no action we know; says which."""
 
 
-def _singular(word: str) -> str:
-    if len(word) > 4 and word.endswith("ies"):
-        return word[:-3] + "y"
-    if len(word) > 4 and word.endswith(("ches", "shes", "xes", "sses")):
-        return word[:-2]
-    if len(word) > 3 and word.endswith("s") and not word.endswith(("ss", "us", "is")):
-        return word[:-1]
-    return word
-
-
-def _norm(word: str) -> str:
-    return VARIANTS.get(word, word)
-
-
-def tokens(text: str) -> list[str]:
-    """Lower-case words and the punctuation that ends a phrase, English variants folded."""
-    return [_norm(t) for t in re.findall(r"[a-z0-9][a-z0-9'\-]*|[,.;!?]", text.lower())]
-
-
 # ---------------------------------------------------------------- the graph's vocabulary
 @dataclass(frozen=True)
 class _Entry:
@@ -148,7 +131,7 @@ class _Entry:
 
 
 def _split(text: str) -> list[str]:
-    return [_singular(_norm(w)) for w in re.findall(r"[a-z0-9]+", text.lower())]
+    return [singular(fold(w)) for w in re.findall(r"[a-z0-9]+", text.lower())]
 
 
 def _entry(
@@ -256,7 +239,7 @@ def _mentions(toks: list[str], vocab_words: set[str]) -> list[Mention]:
             if not after_det and w in VERBS and phrase:
                 break
             if w not in NP_FILLER:
-                phrase.append(_singular(w))
+                phrase.append(singular(w))
             j += 1
         if phrase:
             k = i - 1
@@ -564,18 +547,6 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
         f"no action recognised in {instruction!r}; say e.g. 'put the X in the Y', "
         "'open the X', 'push the X left', 'lift the X'"
     )
-
-
-def direction_said(text: str) -> Direction:
-    """The way `text` says to move or set something: "left"/"right" when it names one side
-    only, else "off"/"on" by its state words, else "" (a remembered skill's instruction,
-    compared with a new intent's direction before the skill is reused)."""
-    has = set(tokens(text))
-    if ("left" in has) != ("right" in has):
-        return "left" if "left" in has else "right"
-    if has & STATES_OFF:
-        return "off"
-    return "on" if has & STATES_ON else ""
 
 
 def _hollow(graph: SceneGraph, oid: str) -> bool:

@@ -24,7 +24,7 @@ from mars_skills.agents.grasp_search import (
     family_variants,
     place_variants,
 )
-from mars_skills.agents.intent import GroundingError, Intent, direction_said, ground
+from mars_skills.agents.intent import GroundingError, Intent, ground
 from mars_skills.agents.protocol import (
     HistoryEntry,
     MonitorContext,
@@ -35,6 +35,7 @@ from mars_skills.agents.protocol import (
 from mars_skills.agents.set_down import lower_of, set_down
 from mars_skills.agents.slide_out import is_slide_out, roofed, slide_out
 from mars_skills.agents.templates import first_skill, is_release, release
+from mars_skills.agents.words import direction_said
 from mars_skills.memory import ObjectDescriptor
 from mars_skills.scene.graph import SceneGraph
 from mars_skills.scene.grasps import PARALLEL_OPENING_M

@@ -1,9 +1,12 @@
 """English words the offline grounding reads (`agents/intent.py`): variants folded to one
-spelling, determiners, fillers, prepositions, directions, state words and verbs by family.
+spelling, determiners, fillers, prepositions, directions, state words and verbs by family;
+and the word-level readers: `tokens`, `singular`, `fold`, `direction_said`.
 General English only: no word here names a scene's object or maps one object class onto
 another ("cupboard" and "cabinet" are one piece of furniture; a mug is not a cup)."""
 
 from __future__ import annotations
+
+import re
 
 # English, not scene knowledge: spelling variants and words with the same meaning
 VARIANTS = {
@@ -232,3 +235,36 @@ NUMBERS = {
 
 CLAUSE_START = {",", ";", "and", "then", "to", "please"}
 PRONOUNS = {"it", "this", "that"}  # with nothing else named to move: the held object
+
+
+def singular(word: str) -> str:
+    """English plural to singular for the nouns a scene uses ("boxes" → "box")."""
+    if len(word) > 4 and word.endswith("ies"):
+        return word[:-3] + "y"
+    if len(word) > 4 and word.endswith(("ches", "shes", "xes", "sses")):
+        return word[:-2]
+    if len(word) > 3 and word.endswith("s") and not word.endswith(("ss", "us", "is")):
+        return word[:-1]
+    return word
+
+
+def fold(word: str) -> str:
+    """One spelling for an English variant ("leftwards" → "left", "grey" → "gray")."""
+    return VARIANTS.get(word, word)
+
+
+def tokens(text: str) -> list[str]:
+    """Lower-case words and the punctuation that ends a phrase, English variants folded."""
+    return [fold(t) for t in re.findall(r"[a-z0-9][a-z0-9'\-]*|[,.;!?]", text.lower())]
+
+
+def direction_said(text: str) -> str:
+    """The way `text` says to move or set something: "left"/"right" when it names one side
+    only, else "off"/"on" by its state words, else "" (a remembered skill's instruction,
+    compared with a new intent's direction before the skill is reused)."""
+    has = set(tokens(text))
+    if ("left" in has) != ("right" in has):
+        return "left" if "left" in has else "right"
+    if has & STATES_OFF:
+        return "off"
+    return "on" if has & STATES_ON else ""
