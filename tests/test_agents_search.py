@@ -3,6 +3,8 @@ variants, the stronger ones keep theirs. Built on hand-made scene graphs (no sim
 
 from __future__ import annotations
 
+import dataclasses
+
 from mars_skills.agents.goals import step_kind
 from mars_skills.agents.intent import Intent
 from mars_skills.agents.offline import OfflineMonitor
@@ -11,6 +13,7 @@ from mars_skills.agents.templates import pick
 from mars_skills.control.report import ExecutionReport, Telemetry
 from mars_skills.scene.graph import GraphDiff, GraspCandidate, ObjectNode, SceneGraph
 from mars_skills.scene.relation import Relation
+from mars_skills.skill import Skill
 
 INSTRUCTION = "lift the block"
 
@@ -88,6 +91,30 @@ def _no_contact_report(name: str) -> ExecutionReport:
     )
 
 
+def _ctx(
+    skill: Skill,
+    graph: SceneGraph,
+    report: ExecutionReport,
+    history: tuple[HistoryEntry, ...] = (),
+    started_at_home: bool = True,
+) -> MonitorContext:
+    """The monitor's view of one failed step that changed nothing in the scene."""
+    return MonitorContext(
+        instruction=INSTRUCTION,
+        skill=skill,
+        report=report,
+        graph_before=graph,
+        graph_after=graph,
+        diff=GraphDiff(),
+        image_before=None,
+        image_after=None,
+        robot="ur10",
+        gripper="vacuum",
+        history=history,
+        started_at_home=started_at_home,
+    )
+
+
 def search_order(seed: int, steps: int = 10) -> list[str]:
     """The refined skills one monitor proposes, in order, when the same failing pick fails
     again and again (each proposal joins the history as a failure, so the next is new)."""
@@ -98,20 +125,9 @@ def search_order(seed: int, steps: int = 10) -> list[str]:
     history: list[HistoryEntry] = []
     names: list[str] = []
     for _ in range(steps):
-        ctx = MonitorContext(
-            instruction=INSTRUCTION,
-            skill=skill,
-            report=_no_contact_report(skill.name),
-            graph_before=graph,
-            graph_after=graph,
-            diff=GraphDiff(),
-            image_before=None,
-            image_after=None,
-            robot="ur10",
-            gripper="vacuum",
-            history=tuple(history),
+        verdict = monitor.evaluate(
+            _ctx(skill, graph, _no_contact_report(skill.name), history=tuple(history))
         )
-        verdict = monitor.evaluate(ctx)
         assert verdict.outcome == "failure" and "no contact" in verdict.feedback
         if verdict.refined is None:
             break
@@ -142,3 +158,40 @@ def test_different_seeds_give_different_orders_of_the_weaker_variants():
         assert [n.split("__")[1] for n in order[:4]] == strong, order
         assert sorted(order) == sorted(orders[0])  # the same variants, only reordered
     assert len({tuple(o[4:]) for o in orders.values()}) > 1, orders
+
+
+def _stopped_on_the_way(name: str) -> ExecutionReport:
+    """A safety stop before the first waypoint: the approach hit something on its way."""
+    base = _no_contact_report(name)
+    assert base.telemetry is not None
+    tel = dataclasses.replace(base.telemetry, waypoints_reached=0, peak_contact_force_n=240.0)
+    return dataclasses.replace(
+        base, status="safety_stop", reason="contact force 240 N exceeds 197 N", telemetry=tel
+    )
+
+
+def _verdict_after_stop(started_at_home: bool) -> Skill | None:
+    graph = _graph()
+    skill = pick(Intent("lift", "block", text=INSTRUCTION), graph, "ur10")
+    ctx = _ctx(skill, graph, _stopped_on_the_way(skill.name), started_at_home=started_at_home)
+    verdict = OfflineMonitor(seed=0).evaluate(ctx)
+    assert verdict.outcome == "failure"
+    return verdict.refined
+
+
+def test_a_skill_stopped_on_its_way_from_elsewhere_is_tried_again_from_home():
+    graph = _graph()
+    skill = pick(Intent("lift", "block", text=INSTRUCTION), graph, "ur10")
+    again = _verdict_after_stop(started_at_home=False)
+    assert again is not None and again.name == f"{skill.name}__from_home"
+    same = {"provenance", "name"}
+    assert again.model_dump(exclude=same) == skill.model_dump(exclude=same)
+
+
+def test_a_skill_stopped_on_its_way_from_home_is_changed():
+    graph = _graph()
+    skill = pick(Intent("lift", "block", text=INSTRUCTION), graph, "ur10")
+    changed = _verdict_after_stop(started_at_home=True)
+    assert changed is not None and not changed.name.endswith("__from_home")
+    same = {"provenance", "name"}
+    assert changed.model_dump(exclude=same) != skill.model_dump(exclude=same)

@@ -55,7 +55,8 @@ class LoopConfig:
     seed: int = 0
     retrieve_k: int = 5
     reset: bool = True  # False: each trial starts from the scene as the last one left it
-    # (an LH-MTLC chain's subtasks); a monitor's reset request then ends the trial instead
+    # (an LH-MTLC chain's subtasks) with the arm first moved home from wherever the last one
+    # left it (holding what it holds); a monitor's reset request then ends the trial instead
     images: bool = True  # False: no camera picture for the agents or the trace (rule-based
     # agents read only the scene graph; a picture costs a render pass)
 
@@ -205,6 +206,9 @@ def run_loop(
         try:
             if config.reset:  # else the caller has set the scene up (a chain resets once)
                 session.reset(seed)
+            else:  # the last run left the arm where its last skill ended: a path from there
+                # to this task's first approach can cut through the furniture
+                session.home()
             session.mark_start()  # for the oracle only
         except LinkLost as e:
             result.error = tr.stop_reason = f"the link to the robot is down: {e}"
@@ -213,6 +217,8 @@ def run_loop(
             result.trials.append(tr)
             break
         history: list[HistoryEntry] = []
+        at_home = True  # where the next skill starts: home after a reset or a home(), else
+        # wherever the last skill ended
         counted: set[str] = set()  # memory records whose outcome this trial has counted
         try:
             graph = first = session.graph()
@@ -248,6 +254,7 @@ def run_loop(
                 trace.image(k, step, "before", image)
                 trace.graph(k, step, "before", graph)
                 (report,) = session.run(proposal)[:1]
+                started_at_home, at_home = at_home, False
                 tr.skills_executed += 1
                 trace.event("execution", k, step, report=report.to_dict())
                 if report.status == "link_lost":  # no verdict, nothing remembered
@@ -270,6 +277,7 @@ def run_loop(
                     step,
                     history,
                     reset_allowed=config.reset,
+                    started_at_home=started_at_home,
                 )
                 scored: dict[str, Any] = {}
                 if monitor is not None and task is not None:  # scoring only: no agent sees it
@@ -308,7 +316,7 @@ def run_loop(
                     tr.judged_done = verdict.task_complete
                 if verdict.outcome == "failure" and not verdict.reset:
                     # start the next attempt from the home posture, not from where this one stopped
-                    session.home()
+                    at_home = session.home()
                     after = session.graph()
                     image_after = _image(session, config)
                     trace.event("home", k, step)
@@ -320,6 +328,7 @@ def run_loop(
                 if verdict.reset:
                     tr.resets += 1
                     session.reset(seed)
+                    at_home = True
                     graph = first = session.graph()
                     image = _image(session, config)
                     trace.event("reset", k, step, reason=verdict.feedback)
@@ -363,6 +372,7 @@ def _judge(
     step: int,
     history: list[HistoryEntry],
     reset_allowed: bool = True,
+    started_at_home: bool = True,
 ) -> Verdict:
     """The monitor's verdict; without a monitor, the executor's own status decides and
     nothing is refined (the paper's planner-only baselines)."""
@@ -383,5 +393,6 @@ def _judge(
         step,
         tuple(history),
         reset_allowed=reset_allowed,
+        started_at_home=started_at_home,
     )
     return monitor.evaluate(ctx)

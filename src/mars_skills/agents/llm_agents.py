@@ -260,6 +260,11 @@ class LLMMonitor(_ModelAgent):
             parts.append(
                 "This run allows no reset (a chain's subtask): answer reset false and refine."
             )
+        if not ctx.started_at_home and ctx.report.status != "completed":
+            parts.append(
+                "This skill started where the previous one ended, not at home; the next"
+                " attempt starts from home, so the path there may have been the trouble."
+            )
         for label, img in (("image before:", ctx.image_before), ("image after:", ctx.image_after)):
             if img is not None and img.size:
                 parts += [label, ImagePart.from_array(img)]

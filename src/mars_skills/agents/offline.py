@@ -390,6 +390,9 @@ class OfflineMonitor:
         skill = ctx.skill
         if ctx.report.status in ("refused", "precondition_failed") and "gripping" in why:
             return None  # the planner must pick the object first
+        if _failed_on_the_way(ctx):
+            # the arm is moved home next: the same skill from there first, before changing it
+            return skill.model_copy(update={"name": f"{skill.name.split('__')[0]}__from_home"})
         tried = {h.skill.model_dump_json(exclude={"provenance", "name"}) for h in ctx.history} | {
             skill.model_dump_json(exclude={"provenance", "name"})
         }
@@ -489,6 +492,18 @@ class OfflineMonitor:
         strong, weak = out[: len(out) // 2], out[len(out) // 2 :]
         self.rng.shuffle(weak)  # seeded variety among the weaker options, in place
         return strong + weak
+
+
+def _failed_on_the_way(ctx: MonitorContext) -> bool:
+    """The skill started where the last one ended, not at home, and was stopped (a collision
+    or a stall) before its first waypoint: the path from that start is the suspect."""
+    tel = ctx.report.telemetry
+    return (
+        not ctx.started_at_home
+        and ctx.report.status in ("safety_stop", "timeout")
+        and tel is not None
+        and tel.waypoints_reached == 0
+    )
 
 
 DISTURBED_M = 0.01  # beyond perception's noise: a failed step moved its target this far

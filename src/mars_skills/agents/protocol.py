@@ -97,6 +97,9 @@ class MonitorContext:
     # False when this run allows no reset (an LH-MTLC chain's subtask): asking for one
     # ends the attempt, so a monitor keeps refining instead
     reset_allowed: bool = True
+    # False when the skill started where the last one ended, not at home: its failure may lie
+    # in the path from there, and the next attempt starts from home (the loop moves it there)
+    started_at_home: bool = True
 
 
 class Planner(Protocol):
