@@ -173,3 +173,29 @@ def test_chain_phrasings_mean_the_held_block(holding_pink, text, family, destina
         assert intent.destination in ("red_block", "blue_block")
     else:
         assert (intent.family, intent.destination) == (family, destination)
+
+
+class _Done:
+    """A planner that finds every task done: the loop's own moves are all that run."""
+
+    def propose(self, ctx):
+        from mars_skills.agents.protocol import Stop
+
+        return Stop(reason="done")
+
+
+def test_a_subtask_without_reset_starts_with_the_arm_at_home():
+    """The last subtask left the arm elsewhere: a chain's next subtask moves it home first,
+    so its first approach does not start from wherever the last one ended."""
+    import numpy as np
+
+    from mars_skills.backends.sim import SimSession
+    from mars_skills.loop import LoopConfig, run_loop
+
+    with SimSession("calvin", robot="ur10e") as session:
+        session.reset(0)
+        q_home = np.asarray(session.world.robot.q_home_rad, float)
+        session.world.set_robot_joints(q_home + 0.3)
+        config = LoopConfig(trials=1, max_skills=1, reset=False, images=False)
+        run_loop(session, "open the drawer", _Done(), None, config)
+        assert np.max(np.abs(session.world.joint_positions() - q_home)) < 0.05
