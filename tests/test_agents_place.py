@@ -1,5 +1,6 @@
-"""The place template carries a side-held object round the robot's base (built on hand-made
-scene graphs, no simulator)."""
+"""The place template carries a side-held object round the robot's base, and lets go in a
+cabinet where the tool gets in; the monitor moves a place that hit something on its way down
+(built on hand-made scene graphs, no simulator)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,23 @@ import math
 
 import pytest
 
+from mars_skills.agents.grasp_search import DESCENT_HIT
 from mars_skills.agents.intent import Intent
+from mars_skills.agents.offline import OfflineMonitor, _fits
+from mars_skills.agents.protocol import MonitorContext
+from mars_skills.agents.reference import BOARD_MARGIN_M
 from mars_skills.agents.templates import place
-from mars_skills.scene.graph import ObjectNode, RobotSummary, SceneGraph
+from mars_skills.control.report import ExecutionReport, Telemetry
+from mars_skills.robots.grippers import FINGER_PAD_HALF_SIZE_M, GRIPPER_OPENING_MAX_M
+from mars_skills.scene.graph import (
+    ArticulationState,
+    GraphDiff,
+    ObjectNode,
+    RobotSummary,
+    SceneGraph,
+)
+from mars_skills.scene.relation import Relation
+from mars_skills.skill import Skill
 
 
 def _node(name: str, xyz: tuple[float, float, float]) -> ObjectNode:
@@ -51,3 +66,148 @@ def test_a_side_grasp_is_carried_round_the_base(candidate: str) -> None:
     yaws = [w.yaw_deg for w in skill.controller.inputs.waypoints]
     want = 90.0 if candidate != "top" else 0.0
     assert all(math.isclose(y, want, abs_tol=0.2) for y in yaws), yaws
+
+
+def _box(
+    name: str,
+    xyz: tuple[float, float, float],
+    size: tuple[float, float, float],
+    source: str = "map",
+    articulation: ArticulationState | None = None,
+) -> ObjectNode:
+    return ObjectNode(
+        id=name,
+        label=name,
+        caption=f"the {name}",
+        centroid_m=xyz,
+        extents_m=size,
+        yaw_rad=0.0,
+        point_count=500,
+        visible_fraction=1.0,
+        last_seen_s=0.0,
+        source=source,  # type: ignore[arg-type]
+        articulation=articulation,
+    )
+
+
+BOARD = ((0.0, 0.09, 0.43), (0.56, 0.14, 0.02))  # a cabinet's floor, its top at z 0.44
+DOOR = ArticulationState(kind="side_slide", value=0.0, range=(0.0, 0.28), axis_world=(-1, 0, 0))
+
+
+def _cabinet(cube_x_m: float | None) -> SceneGraph:
+    """A board whose right half a sliding door covers (open x -0.28 … 0.005), the robot in
+    front of it (-y), holding a 4 × 8 cm block long side across the board; a cube stands on
+    the open half at `cube_x_m` (None: no cube)."""
+    robot = RobotSummary(
+        name="ur10e",
+        gripper="parallel",
+        tcp_m=(0.0, -0.15, 0.80),
+        holding=True,
+        base_m=(0.0, -0.65, 0.44),
+        forward=(0.0, 1.0, 0.0),
+        left=(-1.0, 0.0, 0.0),
+    )
+    nodes = [
+        _box("board", *BOARD),
+        _box("door", (0.14, 0.075, 0.535), (0.27, 0.1, 0.17), articulation=DOOR),
+        _box("block", (0.0, -0.15, 0.78), (0.04, 0.08, 0.04), "observed"),
+    ]
+    relations = [Relation(subject="robot", predicate="gripping", object="block")]
+    if cube_x_m is not None:
+        nodes.append(_box("cube", (cube_x_m, 0.09, 0.46), (0.04, 0.04, 0.04), "observed"))
+        relations.append(Relation(subject="cube", predicate="on_top_of", object="board"))
+    return SceneGraph(time_s=0.0, nodes=tuple(nodes), relations=tuple(relations), robot=robot)
+
+
+def _release_xy(skill: Skill) -> tuple[float, float]:
+    """World (x, y) of the place's release point (its last waypoint at an object)."""
+    w = [w for w in skill.controller.inputs.waypoints if w.reference == "object"][-1]
+    assert w.object == "board" and w.frame == "world"
+    return BOARD[0][0] + w.offset_m[0], BOARD[0][1] + w.offset_m[1]
+
+
+PLACE = Intent(family="place", target="block", destination="board", text="put it in the cabinet")
+
+
+def test_a_cabinet_place_lets_go_near_the_front_on_the_open_side_beside_what_stands_there():
+    """The tool comes down in front of what hangs over the board's back (the held block
+    `BOARD_MARGIN_M` inside the board's front edge), over the part the door leaves open, its
+    open fingers clear of the cube already standing there."""
+    x, y = _release_xy(place(PLACE, _cabinet(cube_x_m=-0.14), "ur10e"))
+    front_m = BOARD[0][1] - BOARD[1][1] / 2
+    assert math.isclose(y - 0.04, front_m + BOARD_MARGIN_M, abs_tol=1e-3), y
+    assert x - 0.02 > -0.28 and x + 0.02 < 0.005, x  # on the open part
+    fingers_m = GRIPPER_OPENING_MAX_M / 2 + 2 * FINGER_PAD_HALF_SIZE_M[1]
+    assert abs(x - -0.14) >= fingers_m + 0.02, x  # the cube's half width
+
+
+def test_a_cabinet_place_goes_to_the_middle_of_the_open_side_when_it_is_free():
+    x, _ = _release_xy(place(PLACE, _cabinet(cube_x_m=None), "ur10e"))
+    assert math.isclose(x, (-0.28 + 0.005) / 2, abs_tol=1e-3), x
+
+
+def _stopped_descending(skill: Skill) -> ExecutionReport:
+    """A safety stop after the approach over the destination, on the way down."""
+    tel = Telemetry(
+        tcp_start_m=(0.0, -0.15, 0.8),
+        tcp_end_m=(0.0, 0.09, 0.52),
+        tcp_path_length_m=0.6,
+        tcp_min_z_m=0.52,
+        tcp_max_speed_m_s=0.2,
+        peak_contact_force_n=226.0,
+        gripper_events=(),
+        gripper_holding_at_end=True,
+        waypoints_reached=1,
+        waypoints_total=3,
+        target_displacement_m=0.2,
+        controller_failures=0,
+        solve_time_ms_median=1.0,
+    )
+    return ExecutionReport(
+        skill=skill.name,
+        status="safety_stop",
+        duration_s=2.0,
+        wall_time_s=1.0,
+        reason="contact force 226 N exceeds 197 N",
+        telemetry=tel,
+    )
+
+
+def test_a_place_that_hits_something_on_its_way_down_is_let_go_nearer_the_robot():
+    """On a table (no door), a place stopped by a collision on its descent is moved toward
+    the robot's base next, not only slowed down: what it hit hangs over the release point."""
+    graph = _cabinet(cube_x_m=None)
+    graph = graph.model_copy(update={"nodes": tuple(n for n in graph.nodes if n.id != "door")})
+    skill = place(PLACE, graph, "ur10e")
+    ctx = MonitorContext(
+        instruction=PLACE.text,
+        skill=skill,
+        report=_stopped_descending(skill),
+        graph_before=graph,
+        graph_after=graph,
+        diff=GraphDiff(),
+        image_before=None,
+        image_after=None,
+        robot="ur10e",
+        gripper="parallel",
+    )
+    verdict = OfflineMonitor(seed=0).evaluate(ctx)
+    assert verdict.outcome == "failure" and DESCENT_HIT in verdict.feedback
+    assert verdict.refined is not None and verdict.refined.name.endswith("__nearer")
+    (_, y0), (_, y1) = _release_xy(skill), _release_xy(verdict.refined)
+    assert y1 < y0 - 0.005, (y0, y1)
+
+
+def test_a_remembered_cabinet_place_is_not_reused_where_the_door_is_now():
+    """Learned with the door on the other side, its release point now lies under the door."""
+    graph = _cabinet(cube_x_m=None)
+    learned = place(PLACE, graph, "ur10e")
+    assert _fits(learned, PLACE, graph, None)
+    moved = DOOR.model_copy(update={"value": 0.28})
+    nodes = tuple(
+        n.model_copy(update={"centroid_m": (-0.14, 0.075, 0.535), "articulation": moved})
+        if n.id == "door"
+        else n
+        for n in graph.nodes
+    )
+    assert not _fits(learned, PLACE, graph.model_copy(update={"nodes": nodes}), None)

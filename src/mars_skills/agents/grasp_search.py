@@ -15,7 +15,9 @@ A place the arm cannot get to (a tall held object puts the TCP high over a far c
 `place_variants` moves the release point toward the robot's base as far as the held object's
 footprint still lies inside the destination's (`PLACE_MARGIN_M` from its edges), and brings
 the approach above it down to `PLACE_CLEAR_M` over the destination's top, both chosen from
-the perceived boxes after the place was reported blocked.
+the perceived boxes after the place was reported blocked. A place stopped by a collision on
+its way down from the approach (`DESCENT_HIT`: something hangs over the release point, a
+roof over a shelf's back) gets only the nearer release point.
 
 `adapt_pick` and `adapt_place` are the planner's steps (its first skill for such a shape);
 `family_variants` and `place_variants` add the monitor's variants after a failure.
@@ -28,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from mars_skills.agents.reference import open_spot
 from mars_skills.control.tool_frame import PARALLEL_GRASP_DEPTH_M
 from mars_skills.robots.grippers import FINGER_PAD_HALF_SIZE_M
 from mars_skills.scene.graph import ObjectNode, SceneGraph
@@ -47,6 +50,12 @@ release point moves (a container's wall, plus the arm's tracking error)."""
 PLACE_CLEAR_M = 0.02
 """How high (m) the held object's bottom passes over the destination's top on a lowered
 approach."""
+PLACE_MOVE_MIN_M = 0.005
+"""A place variant moves a waypoint at least this far (m) from the failed skill's: less is
+perception's noise between attempts, the same place again."""
+DESCENT_HIT = "on the way down to the release point"
+"""What the monitor's diagnosis says of a place stopped by a collision after its approach
+above the destination (`place_variants` moves the release point then)."""
 FLAT_DWELL_TOLERANCE_M = 1e-5
 """The flat grasp waits at its grasp point: a second grasp waypoint there, whose tolerance the
 arm does not meet, so it ends only as a guarded move once the fingers hold (the world reports
@@ -130,36 +139,46 @@ def family_variants(skill: Skill, graph: SceneGraph, why: str) -> list[Skill]:
     return out
 
 
-def _release_shift(graph: SceneGraph, held: ObjectNode, dest: ObjectNode) -> tuple[float, float]:
-    """World (dx, dy) (m) from the destination's centre toward the robot's base, as far as the
-    held object's footprint stays `PLACE_MARGIN_M` inside the destination's."""
+def _release_shift(
+    graph: SceneGraph, held: ObjectNode, dest: ObjectNode, start: tuple[float, float]
+) -> tuple[float, float]:
+    """World (dx, dy) (m) from the destination's centre to a point moved from `start` (the
+    same, from the centre) toward the robot's base, as far as the held object's footprint
+    stays `PLACE_MARGIN_M` inside the destination's; `start` itself when it is that far
+    already."""
     robot = graph.robot
     if robot is None or robot.base_m is None:
-        return 0.0, 0.0
-    to = np.subtract(robot.base_m[:2], dest.centroid_m[:2])
+        return start
+    to = np.subtract(robot.base_m[:2], np.add(dest.centroid_m[:2], start))
     n = float(np.hypot(*to))
     if n < 1e-6:
-        return 0.0, 0.0
+        return start
     u_world = to / n
     R = dest.R_world_box[:2, :2]
-    u = R.T @ u_world  # in the destination's box axes
+    u, at = R.T @ u_world, R.T @ np.asarray(start)  # in the destination's box axes
     turn = held.yaw_rad - dest.yaw_rad
     c, s = abs(math.cos(turn)), abs(math.sin(turn))
     hx, hy = held.extents_m[0] / 2, held.extents_m[1] / 2
     proj = np.array([c * hx + s * hy, s * hx + c * hy])  # held half extents on dest axes
-    slack = np.maximum(np.asarray(dest.extents_m[:2]) / 2 - proj - PLACE_MARGIN_M, 0.0)
-    reach = min((float(slack[k] / abs(u[k])) for k in (0, 1) if abs(u[k]) > 1e-6), default=0.0)
-    d = u_world * reach
+    limit = np.maximum(np.asarray(dest.extents_m[:2]) / 2 - proj - PLACE_MARGIN_M, 0.0)
+    room = [
+        float((math.copysign(limit[k], u[k]) - at[k]) / u[k]) for k in (0, 1) if abs(u[k]) > 1e-6
+    ]
+    reach = max(min(room, default=0.0), 0.0)
+    d = np.asarray(start) + u_world * reach
     return round(float(d[0]), 4), round(float(d[1]), 4)
 
 
 def place_variants(skill: Skill, graph: SceneGraph, why: str) -> list[Skill]:
     """The monitor's variants of a place that never got to its point (module docstring), for
     an object held from above (a top or rim grasp): released nearer the base with a lower
-    approach, only nearer, only lower. Each sets its
-    waypoints from the perceived boxes (not from the failed skill's), so a failed variant
+    approach, only nearer, only lower; after a collision on the way down to the release point
+    (`DESCENT_HIT`) only nearer, where the tool clears what hangs over the destination's
+    back. Each sets its waypoints from the perceived boxes (not from the failed skill's),
+    starting where the template lets go (`reference.open_spot`), so a failed variant
     proposes the same skills again and the search moves on."""
-    if "blocked" not in why or graph.robot is None:
+    descent = DESCENT_HIT in why
+    if ("blocked" not in why and not descent) or graph.robot is None:
         return []
     if skill.grasp_pose.candidate not in ("top", "rim"):
         return []  # a side-held object is carried turned about the base (templates.place)
@@ -175,13 +194,13 @@ def place_variants(skill: Skill, graph: SceneGraph, why: str) -> list[Skill]:
     above = wps[at[0]]["offset_m"][2]
     release = wps[at[-1]]["offset_m"]
     low = max(hang + PLACE_CLEAR_M, release[2] + 0.01)  # object-frame z: over the top
-    shift = _release_shift(graph, held, dest)
+    start = open_spot(graph, dest.id, held.id)
+    shift = _release_shift(graph, held, dest, start)
+    tries = [("nearer_lower", shift, low), ("nearer", shift, above), ("lower", start, low)]
+    if descent:  # it got over the destination: only where it comes down was wrong
+        tries = [("nearer", shift, above)]
     out = []
-    for label, (dx, dy), z in (
-        ("nearer_lower", shift, low),
-        ("nearer", shift, above),
-        ("lower", (release[0], release[1]), low),
-    ):
+    for label, (dx, dy), z in tries:
         new = [dict(w) for w in wps]
         new[at[0]]["offset_m"] = [dx, dy, round(z, 4)]
         new[at[-1]]["offset_m"] = [dx, dy, release[2]]
@@ -197,7 +216,13 @@ def place_variants(skill: Skill, graph: SceneGraph, why: str) -> list[Skill]:
             },
             "name": f"{skill.name.split('__')[0]}__{label}",
         }
-        if new != wps:  # the offsets are the centre's: held off the TCP, shift them so
+        moved_m = max(
+            abs(a - b)
+            for i in at
+            for a, b in zip(new[i]["offset_m"], wps[i]["offset_m"], strict=True)
+        )
+        if moved_m >= PLACE_MOVE_MIN_M:
+            # the offsets are the centre's: held off the TCP, shift them so
             out.append(adapt_place(Skill.model_validate(d), graph))
     return out
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from mars_skills.agents.goals import goal_reached, step_kind, step_succeeded, turn_commanded_deg
 from mars_skills.agents.grasp_search import (
+    DESCENT_HIT,
     adapt_pick,
     adapt_place,
     family_variants,
@@ -32,10 +33,12 @@ from mars_skills.agents.protocol import (
     Stop,
     Verdict,
 )
+from mars_skills.agents.reference import covered_now
 from mars_skills.agents.set_down import lower_of, set_down
 from mars_skills.agents.slide_out import is_slide_out, roofed, slide_out
 from mars_skills.agents.templates import first_skill, is_release, release
 from mars_skills.agents.words import direction_said
+from mars_skills.control.report import Telemetry
 from mars_skills.memory import ObjectDescriptor
 from mars_skills.scene.graph import SceneGraph
 from mars_skills.scene.grasps import PARALLEL_OPENING_M
@@ -158,9 +161,12 @@ def _fits(
     if kind == "pick" and inside:
         return node is not None and ObjectDescriptor.from_node(node).top == "open"
     if kind == "place":
-        dests = [w.object for w in skill.controller.inputs.waypoints if w.reference == "object"]
-        if dests and dests[-1] != intent.destination:
+        at = [w for w in skill.controller.inputs.waypoints if w.reference == "object"]
+        if at and at[-1].object != intent.destination:
             return False
+        off = at[-1].offset_m if at and at[-1].frame == "world" else None
+        if off is not None and covered_now(graph, at[-1].object or "", (off[0], off[1])):
+            return False  # learned with a door elsewhere: it lets go where the door is now
         if node is not None and learned_extents is not None and learned_extents[2] > 0:
             change = abs(node.extents_m[2] - learned_extents[2]) / learned_extents[2]
             return change <= SAME_HEIGHT
@@ -336,7 +342,10 @@ class OfflineMonitor:
         if rep.status in ("refused", "precondition_failed"):
             return f"not executed ({rep.status}): {rep.reason}"
         if rep.status == "safety_stop":
-            return f"safety stop: {rep.reason}; the approach collides or pushes too hard"
+            why = f"safety stop: {rep.reason}; the approach collides or pushes too hard"
+            if _hit_descending(ctx.skill, tel):
+                why += f"; it hit something {DESCENT_HIT}"
+            return why
         if rep.status == "controller_error":
             return f"the controller failed: {rep.reason}"
         parts = [seen]
@@ -481,17 +490,28 @@ class OfflineMonitor:
         if kind == "act":
             for scale in (1.5, -1.0, 2.0):
                 variant(f"reach_x{scale:g}", {"controller": _scaled_motion(doc, scale)})
+        if kind == "place":  # a release point it can get to: before a slower descent
+            out.extend(place_variants(skill, graph, why))
         if "collides" in why or "slipped" in why:
             hp = dict(doc["controller"]["hyperparameters"])
             hp["max_speed_m_s"] = round(max(0.05, 0.6 * hp.get("max_speed_m_s", 0.25)), 3)
             variant("slower", {"controller": {**doc["controller"], "hyperparameters": hp}})
         if kind == "place":
-            out.extend(place_variants(skill, graph, why))  # a release point it can get to
             for dz in (0.03, -0.02, 0.06):
                 variant(f"drop_{dz:+.2f}", {"controller": _shift_place(doc, dz)})
         strong, weak = out[: len(out) // 2], out[len(out) // 2 :]
         self.rng.shuffle(weak)  # seeded variety among the weaker options, in place
         return strong + weak
+
+
+def _hit_descending(skill: Skill, tel: Telemetry | None) -> bool:
+    """A place stopped after its approach over the destination, on its way down to the
+    release point (its last waypoint at an object): what it hit hangs over that point."""
+    if tel is None or step_kind(skill) != "place":
+        return False
+    wps = skill.controller.inputs.waypoints
+    at = [i for i, w in enumerate(wps) if w.reference == "object"]
+    return len(at) >= 2 and tel.waypoints_reached == at[-1]
 
 
 def _failed_on_the_way(ctx: MonitorContext) -> bool:

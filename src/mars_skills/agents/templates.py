@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from mars_skills.agents.intent import Intent
-from mars_skills.agents.reference import open_stretch
+from mars_skills.agents.reference import open_spot
 from mars_skills.scene.graph import ObjectNode, SceneGraph
 from mars_skills.skill import Provenance, Skill
 
@@ -143,8 +143,10 @@ def place(
     # the held object from the base turns from here to the destination, so the arm arrives in
     # about the posture it picked in
     yaw = 0.0 if grasp["candidate"] == "top" else _turn_about_base_deg(graph, node, target)
-    # the open part of a board a sliding door half covers (a cabinet), else its centre
-    dx, dy = (round(v, 4) for v in open_stretch(graph, dest))
+    # on a board a sliding door half covers (a cabinet): its open part, near its front edge,
+    # clear of what hangs over its back; else the destination's centre
+    spot = open_spot(graph, dest, intent.target, math.radians(yaw))
+    dx, dy = (round(v, 4) for v in spot)
     return build_skill(
         f"place_{intent.target}_{'in' if into else 'on'}_{dest}",
         f"Carry the held {intent.target} over the {dest}, lower it, release, retreat.",
