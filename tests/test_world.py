@@ -155,3 +155,24 @@ def test_jointed_parts_stay_where_they_are_pushed(make_world):
     w.step(int(10.0 / w.timestep_s))
     assert w.articulation("switch") > 0.083
     assert w.indicator("lightbulb") is True
+
+
+def test_a_held_block_counts_as_held_on_every_step():
+    """A closed grip chatters (its opening swings a few mm every ~20 steps); the ground truth
+    still sees the lifted block held by the robot alone on each step, or a task's score would
+    depend on the step it is taken at."""
+    from mars_skills.agents.offline import OfflinePlanner
+    from mars_skills.agents.protocol import PlannerContext
+    from mars_skills.backends.sim import SimSession
+
+    with SimSession("calvin", robot="ur10e") as session:
+        session.reset(0)
+        graph = session.graph()
+        ctx = PlannerContext("lift the red block", graph, None, "ur10e", "parallel", (), ())
+        (report,) = session.run(OfflinePlanner().propose(ctx))[:1]
+        assert report.telemetry is not None and report.telemetry.gripper_holding_at_end
+        missed = 0
+        for _ in range(200):
+            session.world.step(1)
+            missed += session.world.snapshot().bodies_touching("red_block") != {"robot"}
+        assert missed == 0

@@ -22,6 +22,7 @@ import numpy as np
 from mars_skills.errors import MarsError, UnknownNameError
 from mars_skills.observation import GripperState, Proprioception
 from mars_skills.robots import RobotSpec, get_robot
+from mars_skills.robots.grippers import FINGER_LEFT_PAD, FINGER_RIGHT_PAD
 from mars_skills.sim.builder import build_spec, quat_from_euler_deg
 from mars_skills.sim.noise import (
     FixtureShift,
@@ -45,6 +46,9 @@ _N_ARM = 6
 _HOLD_KP_PER_NM = 12.0  # joint-hold stiffness: Kp_i = 12 rad⁻¹ × torque limit_i
 _HOLD_ZETA = 1.0
 SETTLE_S = 0.1  # simulated settling after a reset
+CONTACT_DIST_M = 0.002
+"""Ground truth's "touching" (m): contacts no deeper apart than this (a suction pad's margin),
+and objects this near a finger pad."""
 _STREAM_FIXTURES, _STREAM_CALIBRATION = 1, 2  # noise streams of a reset (`noise_rng`)
 
 
@@ -198,6 +202,12 @@ class World:
             self._weld_of = {self.object_names.index(n): eq for n, eq in self._welds.items()}
         else:
             self._grip_act = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "robot/gripper")
+            self._finger_pads = [
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)
+                for g in (FINGER_LEFT_PAD, FINGER_RIGHT_PAD)
+            ]
+            self._solid_geoms = np.flatnonzero((geom_obj >= 0) & (m.geom_contype > 0))
+            self._solid_geoms = self._solid_geoms[geom_obj[self._solid_geoms] != self.robot_index]
             self._finger_qadr = [
                 m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"robot/finger_{s}")]
                 for s in ("left", "right")
@@ -676,18 +686,38 @@ class World:
         geoms = d.contact.geom[: d.ncon]
         objs = self.geom_object[geoms] if len(geoms) else np.zeros((0, 2), np.int32)
         keep = (
-            (d.contact.dist[: d.ncon] <= 0.002)
+            (d.contact.dist[: d.ncon] <= CONTACT_DIST_M)
             & (objs != -1).all(axis=1)
             & (objs[:, 0] != objs[:, 1])
         )
         floor = len(names) - 1
         for a, b in objs[keep]:  # the floor's index is -2 in geom_object: name it explicitly
             pairs.add(frozenset((names[floor if a == -2 else a], names[floor if b == -2 else b])))
+        if self.robot.gripper != "vacuum":
+            pairs |= self._near_pads()
         if self.vacuum_mode == "weld":  # a welded object hangs on the cup even with a gap
             for name, eq in self._welds.items():
                 if d.eq_active[eq]:
                     pairs.add(frozenset((name, ROBOT)))
         return frozenset(pairs)
+
+    def _near_pads(self) -> set[frozenset[str]]:
+        """(object, robot) pairs for objects within `CONTACT_DIST_M` of a finger pad. A closed
+        grip chatters (its opening swings a few mm every ~20 steps) and on some steps no pad
+        contact exists though the object is held, so a held object counts as touched."""
+        m, d = self.model, self.data
+        out: set[frozenset[str]] = set()
+        geoms = self._solid_geoms
+        for pad in self._finger_pads:
+            gap = np.linalg.norm(d.geom_xpos[geoms] - d.geom_xpos[pad], axis=1)
+            near = geoms[gap - m.geom_rbound[geoms] - m.geom_rbound[pad] <= CONTACT_DIST_M]
+            for g in near:
+                if (
+                    mujoco.mj_geomDistance(m, d, pad, int(g), CONTACT_DIST_M, None)
+                    <= CONTACT_DIST_M
+                ):
+                    out.add(frozenset((self._contact_names[self.geom_object[g]], ROBOT)))
+        return out
 
     def _aabb(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         m, d = self.model, self.data
