@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from mars_skills.agents.goals import step_kind, step_succeeded
 from mars_skills.agents.intent import Intent
@@ -114,6 +116,35 @@ def test_the_slide_out_grips_the_end_facing_the_robot_and_pulls_toward_it():
     assert cos > 0.999 and math.hypot(*pull[:2]) == pytest.approx(0.07, abs=1e-3)
     # a plain pick is no slide-out
     assert not is_slide_out(pick(Intent("lift", "cube_a"), graph, "ur10e"))
+
+
+def _sideways(graph: SceneGraph) -> SceneGraph:
+    """The block of `graph` turned a quarter turn: its 5.6 cm side across the direction to
+    the robot, so the top grasp's fingers close along that direction."""
+    block = graph.node("cube_a")
+    assert block is not None
+    top = block.grasps[0].model_copy(update={"quat_wxyz": (0.0, 1.0, 0.0, 0.0)})  # y along y
+    turned = block.model_copy(update={"extents_m": (0.056, 0.04, 0.04), "grasps": (top,)})
+    return graph.model_copy(update={"nodes": (turned, *graph.nodes[1:])})
+
+
+def test_the_slide_out_leans_the_wrist_back_and_turns_fingers_that_would_close_along_the_pull():
+    intent = Intent("lift", "cube_a", text="lift the red block")
+    upright = slide_out(intent, _scene(), "ur10e")
+    assert upright.grasp_pose.pitch_deg > 0  # the wrist leans toward the tool's x: the robot
+    assert {w.yaw_deg for w in upright.controller.inputs.waypoints} == {0.0}
+    skill = slide_out(intent, _sideways(_scene()), "ur10e")
+    assert {w.yaw_deg for w in skill.controller.inputs.waypoints} in ({90.0}, {-90.0})
+    # the grip point moves 1.6 cm (4 mm inside the 4 cm side's end) toward the robot (-y)
+    R = Rotation.from_quat((0.0, 1.0, 0.0, 0.0), scalar_first=True).as_matrix()
+    shift = R @ np.asarray(skill.grasp_pose.offset_m)
+    assert shift[:2] == pytest.approx((0.0, -0.016), abs=1e-4)
+    # a door right beside it: the turned fingers would come down on it, so they are not turned
+    graph = _sideways(_scene())
+    door = graph.nodes[1].model_copy(update={"centroid_m": (-0.03, 0.075, 0.535)})
+    beside = graph.model_copy(update={"nodes": (graph.nodes[0], door, graph.nodes[2])})
+    kept = slide_out(intent, beside, "ur10e")
+    assert {w.yaw_deg for w in kept.controller.inputs.waypoints} == {0.0}
 
 
 def test_the_planner_slides_a_roofed_block_out_before_it_picks_it():

@@ -77,7 +77,19 @@ def test_pitch_tilts_the_approach_down_about_the_grasp_point():
         assert np.allclose(R.T @ R, np.eye(3), atol=1e-12)
 
 
-def test_pitch_on_a_top_grasp_is_refused():
+def test_pitch_leans_a_top_grasps_wrist_back_toward_its_x_about_the_finger_axis():
+    T = grasp_frame(CUP, "top", BASE)  # fingers across the direction to the robot: x to it
+    assert T[:3, 0] @ (BASE - CUP.centroid_m) > 0
+    (out,) = resolve_waypoints([Waypoint()], GraspChoice(pitch_deg=20.0), T, {}, np.zeros(3), None)
+    assert np.allclose(out[:3, 3], T[:3, 3]), "turned about the grasp point"
+    assert np.allclose(out[:3, 1], T[:3, 1]), "the fingers close across the same faces"
+    z = out[:3, 2]
+    assert math.degrees(math.acos(-z[2])) == pytest.approx(20.0)
+    assert z @ T[:3, 0] < 0, "the approach tilts away from the robot, the wrist toward it"
+
+
+def test_pitch_on_a_grasp_from_below_is_refused():
     T = grasp_frame(CUP, "top", BASE)
-    with pytest.raises(TargetError, match="side grasps only"):
+    T[:3, 1:] *= -1.0  # approach up
+    with pytest.raises(TargetError, match="side grasps"):
         resolve_waypoints([Waypoint()], GraspChoice(pitch_deg=5.0), T, {}, np.zeros(3), None)

@@ -169,3 +169,23 @@ def test_planner_turns_a_top_pick_of_a_flat_object_into_a_waiting_flat_grasp():
     tall = _graph(BOWL, top_open=False)
     tall_pick = pick(ground("lift the thing", tall), tall, "ur10e")
     assert adapt_pick(tall_pick, tall) == tall_pick, "a tall object keeps the template"
+
+
+def _top_fingers(box: YawBox, obstacles: np.ndarray) -> np.ndarray:
+    """The world axis (3,) the top candidate's fingers close along."""
+    top = next(g for g in grasp_candidates(box, obstacles, _emb("parallel")) if g.name == "top")
+    return np.array(top.T_world_grasp)[:3, 1]
+
+
+def test_a_top_grasp_closes_across_the_side_where_the_opened_fingers_have_room():
+    """A cube pushed against another block: the fingers, opened to 8.5 cm, would come down on
+    the neighbour across one side; they close across the other one, which is as narrow."""
+    cube = YawBox(np.array([0.05, -0.12, 0.46]), np.array([0.04, 0.04, 0.04]), 0.0)
+    alone = _top_fingers(cube, np.zeros((0, 2, 3)))
+    assert abs(alone[0]) == pytest.approx(1.0), "nothing near: across the box's x side"
+    beside = np.array([[[0.088, -0.16, 0.44], [0.128, -0.08, 0.48]]])  # 1.8 cm off its +x face
+    crowded = _top_fingers(cube, beside)
+    assert abs(crowded[1]) == pytest.approx(1.0), "across the free y side instead"
+    # an oblong block whose long side the gripper cannot span keeps its short side
+    long = YawBox(cube.center_m, np.array([0.04, 0.082, 0.04]), 0.0)
+    assert abs(_top_fingers(long, beside)[0]) == pytest.approx(1.0)

@@ -102,9 +102,11 @@ class GraspChoice(_Doc):
     at a box's face centres); the approach is horizontal, toward the object's axis.
     `pitch_deg` tilts a side grasp's approach downward (positive) about the grasp point, for
     an arm that cannot hold its tool horizontal there; a suction cup seals only as far as its
-    lip follows the tilt, so keep it small. `rim` (perceived only for an open top and a
-    parallel gripper) comes down onto the rim facing the robot and pinches the wall, one
-    finger inside it (`scene/rim.py`).
+    lip follows the tilt, so keep it small. On a top grasp it turns the approach about the
+    finger axis, leaning the wrist toward the tool's x (toward the robot when the fingers
+    close across the direction to it), for a wrist that must stay clear of an overhang.
+    `rim` (perceived only for an open top and a parallel gripper) comes down onto the rim
+    facing the robot and pinches the wall, one finger inside it (`scene/rim.py`).
     """
 
     candidate: str = Field(
@@ -120,7 +122,8 @@ class GraspChoice(_Doc):
         ge=-45.0,
         le=45.0,
         description="side grasps: tilt the approach this far downward (degrees) about the "
-        "grasp point; 0 = horizontal",
+        "grasp point; 0 = horizontal. Top grasps: lean the wrist this far toward the tool's x "
+        "about the finger axis; 0 = vertical",
     )
 
     @field_validator("candidate")

@@ -17,7 +17,8 @@ from scipy.spatial.transform import Rotation
 from mars_skills.agents.intent import Intent
 from mars_skills.agents.reference import covered_surface
 from mars_skills.agents.templates import build_skill
-from mars_skills.scene.graph import SceneGraph
+from mars_skills.scene.graph import ObjectNode, SceneGraph
+from mars_skills.scene.grasps import FINGER_MARGIN_M, FINGER_PAD_M, PARALLEL_OPENING_M
 from mars_skills.skill import Skill
 
 # A top grasp with less free corridor than this (m) has something hanging over it; blocks
@@ -26,6 +27,10 @@ ROOFED_CLEARANCE_M = 0.04
 SLIDE_M = 0.07  # how far the object is slid toward the robot
 END_MARGIN_M = 0.004  # the grip point stays this far inside the object's end facing the robot
 COME_IN_M = 0.06  # the tool comes down this far short of the grip point, then moves in level
+# The wrist leans this far back toward the robot at the grip point (a top grasp's pitch,
+# control/targets.pitched): held upright there, the wrist of an arm whose tool comes down at
+# the object's end reaches over the object and into an overhang's edge.
+SLIDE_PITCH_DEG = 20.0
 SLIDE_MIN_M = 0.03  # a horizontal pull of at least this is a slide-out (not a lift)
 
 
@@ -51,10 +56,13 @@ def roofed(graph: SceneGraph, target: str) -> bool:
 
 
 def slide_out(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
-    """Grip the target from above near its end facing the robot (along the tool's x, across
-    which the fingers do not close), coming in low from that side so the wrist stays clear of
-    the roof, and pull it `SLIDE_M` toward the robot. It stays in the gripper, resting on the
-    board: the next pick opens first."""
+    """Grip the target from above near its end facing the robot, the fingers closing across
+    the direction to it (the tool turned a quarter turn when the top grasp's fingers close
+    along it, the other side fits between them and they come down clear of other objects
+    there), the wrist leaning `SLIDE_PITCH_DEG` toward the tool's x (back toward the robot
+    when the fingers close across) and coming in low from the robot's side, so it stays clear
+    of what hangs over the object, and pull it `SLIDE_M` toward the robot. It stays in the
+    gripper, resting on the board: the next pick opens first."""
     t = intent.target
     node = graph.node(t)
     robot_summary = graph.robot
@@ -65,48 +73,101 @@ def slide_out(intent: Intent, graph: SceneGraph, robot: str) -> Skill:
     u = to_base / max(float(np.linalg.norm(to_base)), 1e-9)
     R = Rotation.from_quat(top.quat_wxyz, scalar_first=True).as_matrix()
     # the executor's convention for a top grasp (control/targets.canonical_grasp): tool y
-    # points to the robot's left seen from the base, so x may be the perceived one reversed
+    # points to the robot's left seen from the base, so x and y may be the perceived ones
+    # reversed; a pitch leans the wrist toward the tool's x
     forward = np.subtract(top.position_m[:2], robot_summary.base_m[:2])
     left = np.array([-forward[1], forward[0]])
-    x_tool = R[:2, 0] * (-1.0 if float(R[:2, 1] @ left) < 0 else 1.0)
-    # half the object's length along the tool's x: how far its end is from the centre
+    flip = -1.0 if float(R[:2, 1] @ left) < 0 else 1.0
+    x_tool, y_tool = flip * R[:2, 0], flip * R[:2, 1]
     R_box = node.R_world_box
-    half = 0.5 * sum(abs(float(R_box[:2, i] @ x_tool)) * node.extents_m[i] for i in range(2))
-    along = float(x_tool @ u)
-    shift = float(np.sign(along)) * max(0.0, half - END_MARGIN_M) if abs(along) > 0.7 else 0.0
+
+    def length_m(v: np.ndarray) -> float:  # the object's length along the horizontal unit v
+        return sum(abs(float(R_box[:2, i] @ v)) * node.extents_m[i] for i in range(2))
+
+    # z down: x turned +90° about z is -y, turned -90° is y
+    yaw_deg = 0.0
+    fits = length_m(x_tool) <= PARALLEL_OPENING_M - FINGER_MARGIN_M
+    if abs(float(x_tool @ u)) <= 0.7 and fits and _fingers_clear(graph, t, x_tool, u):
+        yaw_deg = -90.0 if float(y_tool @ u) > 0 else 90.0
+    x_turned = y_tool if yaw_deg < 0 else -y_tool if yaw_deg > 0 else x_tool
+    along = float(x_turned @ u)
+    shift = max(0.0, length_m(x_turned) / 2 - END_MARGIN_M) if abs(along) > 0.7 else 0.0
+    shift_world = float(np.sign(along)) * shift * x_turned
+    # the grasp offset is taken in the executor's grasp frame, before the turn
+    offset = (
+        round(float(shift_world @ x_tool), 4),
+        round(float(shift_world @ y_tool), 4),
+        -0.006,
+    )
     bx, by = (round(float(v), 4) for v in COME_IN_M * u)
     sx, sy = (round(float(v), 4) for v in SLIDE_M * u)
     return build_skill(
         f"slide_out_{t}",
-        f"Grip the {t} from above at its end facing the robot, coming in low from that side, "
-        f"and slide it {100 * SLIDE_M:.0f} cm toward the robot, out from under what hangs "
-        "over it.",
+        f"Grip the {t} from above at its end facing the robot, the wrist leaning back toward "
+        f"the robot and coming in low from that side, and slide it {100 * SLIDE_M:.0f} cm "
+        "toward the robot, out from under what hangs over it.",
         intent,
         "top",
         [
-            {"reference": "grasp", "frame": "world", "offset_m": [bx, by, 0.1]},
+            {"reference": "grasp", "frame": "world", "offset_m": [bx, by, 0.1], "yaw_deg": yaw_deg},
             {
                 "reference": "grasp",
                 "frame": "world",
                 "offset_m": [bx, by, 0.0],
                 "tolerance_m": 0.006,
+                "yaw_deg": yaw_deg,
             },
-            {"reference": "grasp", "offset_m": [0, 0, 0], "tolerance_m": 0.006},
-            {"reference": "grasp", "offset_m": [0, 0, 0.012], "tolerance_m": 0.006},
+            {"reference": "grasp", "offset_m": [0, 0, 0], "tolerance_m": 0.006, "yaw_deg": yaw_deg},
+            {
+                "reference": "grasp",
+                "frame": "world",
+                "offset_m": [0, 0, -0.012],
+                "tolerance_m": 0.006,
+                "yaw_deg": yaw_deg,
+            },
             {
                 "reference": "previous",
                 "frame": "world",
                 "offset_m": [sx, sy, 0.004],
                 "tolerance_m": 0.008,
+                "yaw_deg": yaw_deg,
             },
         ],
         {"mode": "close_when_near", "reference": "grasp", "tau_m": 0.008},
         robot,
         hyper={"max_speed_m_s": 0.3, "max_accel_m_s2": 1.5},
-        offset=(round(shift, 4), 0.0, -0.006),
+        offset=offset,
         target=t,
+        pitch_deg=SLIDE_PITCH_DEG,
         timeout_s=12.0,
     )
+
+
+def _fingers_clear(graph: SceneGraph, target: str, finger: np.ndarray, u: np.ndarray) -> bool:
+    """Whether fingers opened fully along the horizontal unit `finger` (2,) beside `target`,
+    at its centre and where they come in (`COME_IN_M` toward the robot, along `u`), stay out
+    of every other node's box that does not hold the target (a door beside it)."""
+    node = graph.node(target)
+    if node is None:
+        return False
+    reach = PARALLEL_OPENING_M / 2 + FINGER_PAD_M
+    c = np.asarray(node.centroid_m, float)
+    points = [
+        c + np.array([*(side * reach * finger + come * u), dz])
+        for side in (-1.0, 1.0)
+        for come in (0.0, COME_IN_M)
+        for dz in (0.0, node.extents_m[2] / 2)
+    ]
+    return not any(
+        other.id != target and not _inside(other, c) and any(_inside(other, p) for p in points)
+        for other in graph.nodes
+    )
+
+
+def _inside(node: ObjectNode, p_m: np.ndarray) -> bool:
+    """Whether the world point `p_m` (3,) lies in `node`'s box."""
+    local = node.R_world_box.T @ (p_m - np.asarray(node.centroid_m, float))
+    return bool(np.all(np.abs(local) <= np.asarray(node.extents_m, float) / 2))
 
 
 def is_slide_out(skill: Skill) -> bool:

@@ -14,7 +14,8 @@ centre to the robot's base, turns TURN degrees around the object toward the robo
 then snaps to the nearest box face normal turned in steps of STEP degrees (none when 0). The
 point lies on the ellipse inscribed in the box footprint, at the box's mid-height; the approach
 is horizontal along the inward normal. A grasp choice's `pitch_deg` then tilts a side grasp's
-approach downward about the grasp point (`resolve_waypoints`).
+approach downward about the grasp point, or leans a top grasp's wrist toward its x about the
+finger axis (`pitched`, `resolve_waypoints`).
 """
 
 from __future__ import annotations
@@ -204,12 +205,21 @@ def articulation_frame(axis_world: np.ndarray) -> np.ndarray:
 
 
 def pitched(R_world_grasp: np.ndarray, pitch_deg: float) -> np.ndarray:
-    """A side grasp's orientation (3, 3) with its approach tilted `pitch_deg` downward;
-    TargetError for a nonzero pitch on a grasp that does not approach from the side."""
+    """A canonical grasp orientation (3, 3) tilted `pitch_deg`: a side grasp's approach turns
+    downward (about its x axis); a top grasp's turns toward its -x about the finger axis y,
+    so the wrist leans toward x (toward the robot when the fingers close across the direction
+    to it, `canonical_grasp`) and the fingers still close across the same faces. TargetError
+    for a nonzero pitch on a grasp that approaches neither from the side (y up) nor from
+    above."""
     if pitch_deg == 0.0:
         return R_world_grasp
+    if R_world_grasp[2, 2] <= -0.7:
+        return R_world_grasp @ Rotation.from_euler("y", -pitch_deg, degrees=True).as_matrix()
     if abs(R_world_grasp[2, 2]) >= 0.7 or R_world_grasp[2, 1] <= 0.0:
-        raise TargetError("pitch_deg applies to side grasps only (approach horizontal, y up)")
+        raise TargetError(
+            "pitch_deg applies to side grasps (approach horizontal, y up) and top grasps "
+            "(approach down)"
+        )
     return R_world_grasp @ Rotation.from_euler("x", pitch_deg, degrees=True).as_matrix()
 
 
@@ -224,11 +234,11 @@ def resolve_waypoints(
     """SE(3) TCP targets (4, 4) for each waypoint, in order.
 
     The grasp choice's offset moves the grasp point in the grasp frame; its `pitch_deg` then
-    tilts a side grasp's approach downward about that point (a turn about the grasp x axis,
-    which is horizontal for a side grasp), and waypoint offsets in "grasp" use the tilted axes.
+    tilts the approach about that point (`pitched`), and waypoint offsets in "grasp" use the
+    tilted axes.
     Every target keeps that orientation turned by its `yaw_deg` about world z. Raises
     TargetError for a waypoint that names an object the graph does not have, or for a pitch on
-    a grasp that is not a side grasp.
+    a grasp that approaches neither from the side nor from above.
     """
     # the offset is taken before the pitch (y stays up for a side grasp), so the grasp point
     # is the same one the gripper latch measures from; the pitch only turns the orientation

@@ -1,7 +1,9 @@
 """Grasp candidates per object — top, front, left, right; rim — ranked for the current embodiment.
 
 "left"/"right"/"front" are the box faces facing the robot's left (base +y), right and the robot
-itself (base -x); "top" comes down along -z. A candidate is the TCP pose at contact: tool z
+itself (base -x); "top" comes down along -z, its fingers closing across the footprint's shorter
+side, or across the other one where the opened fingers would come down on a neighbour
+(`top_finger_axis`). A candidate is the TCP pose at contact: tool z
 along the approach direction, fingers closing along tool y. It is feasible when the gripper
 can take it (parallel: the width across the fingers is at most the opening minus 5 mm; vacuum:
 a face at least 3 cm wide and, for "top", a closed top), reachable when the grasp and its
@@ -22,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mars_skills.robots import RobotSpec
+from mars_skills.robots.grippers import FINGER_PAD_HALF_SIZE_M
 from mars_skills.scene.boxes import YawBox, aabb_distance_m
 from mars_skills.scene.graph import GraspCandidate, GraspName
 from mars_skills.scene.rim import rim_candidate, rim_pose
@@ -34,6 +37,10 @@ FURNITURE_M = 0.35  # objects wider than this get no grasp candidates
 FINGER_MARGIN_M = 0.005
 VACUUM_MIN_FACE_M = 0.03
 PARALLEL_OPENING_M = 0.085
+FINGER_PAD_M = 2 * FINGER_PAD_HALF_SIZE_M[1]  # a finger pad's thickness across the grasp
+# A top grasp closes across the other side of a footprint when its opened fingers have less
+# free room than this beside the shorter one (a pad sweeps down next to the object)
+FINGER_ROOM_M = 0.01
 _UP = np.array([0.0, 0.0, 1.0])
 
 
@@ -153,6 +160,39 @@ def _faces(box: YawBox, emb: Embodiment) -> list[tuple[GraspName, np.ndarray, np
     return out  # type: ignore[return-value]
 
 
+def finger_room_m(box: YawBox, axis: np.ndarray, obstacles: np.ndarray) -> float:
+    """The free distance (m) around the outer faces of a top grasp's fingers opened fully
+    across `box` along the horizontal unit `axis` (3,), at the box's top and mid-height, to
+    the obstacles' bounds (P, 2, 3): what the fingers have on their way down beside it."""
+    if len(obstacles) == 0:
+        return CLEARANCE_CAP_M
+    reach = PARALLEL_OPENING_M / 2 + FINGER_PAD_M
+    points = [
+        np.array([box.center_m[0], box.center_m[1], z]) + side * reach * axis
+        for z in (box.top_m, float(box.center_m[2]))
+        for side in (-1.0, 1.0)
+    ]
+    return float(min(aabb_distance_m(np.array(points), obstacles).min(), CLEARANCE_CAP_M))
+
+
+def top_finger_axis(box: YawBox, obstacles: np.ndarray) -> tuple[np.ndarray, float]:
+    """The horizontal box axis (3,) a top grasp's fingers close along, and the object's
+    width across it (m): the shorter side, unless the opened fingers would land on something
+    there (less than `FINGER_ROOM_M` free) and the other side fits the gripper and leaves
+    them more room (a square block pushed against another)."""
+    R = box.R_world_box
+    sides = sorted(
+        ((float(box.extents_m[i]), R[:, i]) for i in (0, 1)), key=lambda s: s[0]
+    )  # stable: x first on a tie
+    (short_m, short), (long_m, other) = sides
+    if long_m > PARALLEL_OPENING_M - FINGER_MARGIN_M:
+        return short, short_m
+    room = finger_room_m(box, short, obstacles)
+    if room >= FINGER_ROOM_M or finger_room_m(box, other, obstacles) <= room:
+        return short, short_m
+    return other, long_m
+
+
 def relevant_obstacles(box: YawBox, obstacles: np.ndarray) -> np.ndarray:
     """The obstacles (P, 2, 3) that can bound a clearance of `box`'s grasps: those nearer
     than the clearance cap to the box's bounds grown by the corridor's length (1 cm to
@@ -175,10 +215,11 @@ def grasp_candidates(
     if max(box.extents_m[0], box.extents_m[1]) > FURNITURE_M:
         return ()
     R = box.R_world_box
-    short = R[:, 0] if box.extents_m[0] <= box.extents_m[1] else R[:, 1]
     top = np.array([box.center_m[0], box.center_m[1], box.top_m])
+    fingers = emb.gripper != "vacuum"  # a suction cup's turn about its axis does not matter
+    across, across_m = top_finger_axis(box, obstacles if fingers else obstacles[:0])
     specs: list[tuple[GraspName, np.ndarray, np.ndarray, np.ndarray, float, float]] = [
-        ("top", top, -_UP, short, float(min(box.extents_m[:2])), float(min(box.extents_m[:2])))
+        ("top", top, -_UP, across, across_m, across_m)
     ]
     for name, p, approach, height in _faces(box, emb):
         finger = _cross(_UP, approach)
