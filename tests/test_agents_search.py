@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import pytest
+
 from mars_skills.agents.goals import step_kind
 from mars_skills.agents.intent import Intent
 from mars_skills.agents.offline import OfflineMonitor
@@ -195,3 +197,30 @@ def test_a_skill_stopped_on_its_way_from_home_is_changed():
     assert changed is not None and not changed.name.endswith("__from_home")
     same = {"provenance", "name"}
     assert changed.model_dump(exclude=same) != skill.model_dump(exclude=same)
+
+
+def _refused_for_reach(name: str) -> ExecutionReport:
+    """The target lies beyond the arm's reach: the executor refuses before moving."""
+    from mars_skills.control.safety import SafetyEvent
+
+    reason = "waypoint 0 at [0.26, 1.19, 0.06] is 1.70 m from the shoulder; reach is 0.66 m"
+    return ExecutionReport(
+        skill=name,
+        status="refused",
+        duration_s=0.0,
+        wall_time_s=0.0,
+        reason=reason,
+        safety_events=(SafetyEvent("workspace", reason),),
+    )
+
+
+@pytest.mark.parametrize("reset_allowed", [True, False])
+def test_a_target_beyond_reach_asks_for_a_reset_where_one_is_allowed(reset_allowed):
+    graph = _graph()
+    skill = pick(Intent("lift", "block", text=INSTRUCTION), graph, "ur10")
+    ctx = dataclasses.replace(
+        _ctx(skill, graph, _refused_for_reach(skill.name)), reset_allowed=reset_allowed
+    )
+    verdict = OfflineMonitor(seed=0).evaluate(ctx)
+    assert verdict.outcome == "failure"
+    assert verdict.reset is reset_allowed

@@ -369,10 +369,17 @@ class OfflineMonitor:
         return "; ".join(parts)
 
     def _ruined(self, ctx: MonitorContext) -> bool:
-        """The scene hinders learning: the target is gone, or fell off its support."""
+        """The scene hinders learning: the target is gone, beyond the arm's reach (a pick or
+        a push refused for its workspace: no grasp of it can help), or fell off its support."""
         t = ctx.skill.target_object
         node = ctx.graph_after.node(t)
         if node is None:
+            return True
+        if (
+            ctx.report.status == "refused"
+            and step_kind(ctx.skill) in ("pick", "act")
+            and any(e.kind == "workspace" for e in ctx.report.safety_events)
+        ):
             return True
         before = ctx.graph_before.node(t)
         if before is not None:
