@@ -176,3 +176,5 @@ def test_a_held_block_counts_as_held_on_every_step():
             session.world.step(1)
             missed += session.world.snapshot().bodies_touching("red_block") != {"robot"}
         assert missed == 0
+        session.reset(0)  # at home, near nothing: the robot touches nothing
+        assert session.world.snapshot().bodies_touching("robot") == set()

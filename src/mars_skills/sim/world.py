@@ -712,10 +712,9 @@ class World:
             gap = np.linalg.norm(d.geom_xpos[geoms] - d.geom_xpos[pad], axis=1)
             near = geoms[gap - m.geom_rbound[geoms] - m.geom_rbound[pad] <= CONTACT_DIST_M]
             for g in near:
-                if (
-                    mujoco.mj_geomDistance(m, d, pad, int(g), CONTACT_DIST_M, None)
-                    <= CONTACT_DIST_M
-                ):
+                # mj_geomDistance answers distmax itself for anything farther: ask past it
+                far_m = 2 * CONTACT_DIST_M
+                if mujoco.mj_geomDistance(m, d, pad, int(g), far_m, None) <= CONTACT_DIST_M:
                     out.add(frozenset((self._contact_names[self.geom_object[g]], ROBOT)))
         return out
 
