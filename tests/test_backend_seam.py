@@ -9,6 +9,8 @@ from pathlib import Path
 
 from mars_skills.backends.protocol import Arm, CameraSource
 from mars_skills.backends.sim import SimSession
+from mars_skills.observation import Observation
+from mars_skills.scene.graph import SceneGraph
 from mars_skills.sim.render import Cameras
 from mars_skills.sim.world import World
 from mars_skills.skill import load_document
@@ -66,3 +68,28 @@ def test_control_imports_no_simulator_module() -> None:
                 mod = node.module
                 if mod.startswith("mars_skills.sim") and mod not in allowed:
                     raise AssertionError(f"{path.name} imports {mod}")
+
+
+def test_a_sim_session_perceives_once_per_state_of_the_world() -> None:
+    """graph() at an unchanged world returns the graph it perceived (colour only if that one
+    had it); a step or a reset perceives again."""
+    with SimSession("tabletop") as session:
+        session.reset(0)
+        updates: list[Observation] = []
+        update = session.perception.update
+
+        def counted_update(obs: Observation) -> SceneGraph:
+            updates.append(obs)
+            return update(obs)
+
+        session.perception.update = counted_update  # type: ignore[method-assign]
+        g = session.graph(colour=False)
+        assert session.graph(colour=False) is g and len(updates) == 1
+        g_colour = session.graph()  # colour asked, the last one had none
+        assert len(updates) == 2
+        assert session.graph(colour=False) is g_colour and session.graph() is g_colour
+        session.world.step(1)
+        assert session.graph() is not g_colour and len(updates) == 3
+        session.reset(0)
+        session.graph()
+        assert len(updates) == 4

@@ -201,3 +201,48 @@ def test_non_finite_input_reports_solver_failed() -> None:
 def test_bad_config_raises() -> None:
     with pytest.raises(ValueError, match="velocity_scale"):
         IKConfig(velocity_scale=1.5)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    name=st.sampled_from(ROBOT_NAMES),
+    seed=st.integers(0, 2**32 - 1),
+    near_limit=st.booleans(),
+    far=st.booleans(),
+)
+def test_assembled_qp_is_mink_solve_ik_to_the_bit(
+    name: str, seed: int, near_limit: bool, far: bool
+) -> None:
+    """ArmIK builds mink's QP itself (to skip mink's plumbing): the same v as mink.solve_ik."""
+    import mink
+
+    from mars_skills.control.ik import _QP_SOLVER
+
+    ik = ArmIK(arm_at_origin(name), IKConfig(dt_s=0.02, velocity_scale=0.8, damping=1e-6))
+    arm = ik.arm
+    rng = np.random.default_rng(seed)
+    q = random_q(arm, rng)
+    if near_limit:  # on or a hair outside a limit: the configuration limit binds
+        j = rng.integers(6)
+        q[j] = arm.q_max_rad[j] + rng.uniform(-1e-4, 1e-3)
+    T_target = arm.fk(random_q(arm, rng, spread_rad=0.3))
+    if far:
+        T_target[:3, 3] += rng.normal(size=3) * 2.0
+    ik._frame_task.set_target(mink.SE3.from_matrix(T_target))
+    ik._configuration.update(q)
+    try:
+        v_mink = mink.solve_ik(
+            ik._configuration,
+            ik._tasks,
+            ik.config.dt_s,
+            _QP_SOLVER,
+            damping=ik.config.damping,
+            limits=ik._limits,
+        )
+    except mink.NoSolutionFound:
+        v_mink = None
+    v = ik._solve_qp()
+    if v_mink is None:
+        assert v is None
+    else:
+        assert v is not None and np.array_equal(v, v_mink)

@@ -198,3 +198,28 @@ def test_bad_config_raises() -> None:
         MPCConfig(workspace_min_m=(0.0, 0.0, 1.0), workspace_max_m=(1.0, 1.0, 0.5))
     with pytest.raises(ValueError, match="solver"):
         MPCConfig(solver="osqp")  # type: ignore[arg-type]
+
+
+@pytest.mark.slow
+def test_compiled_mpc_gives_the_interpreters_numbers_to_the_bit() -> None:
+    """MPCConfig.jit (the NLP compiled to C, ~10 CPU-s) changes the speed, not the plans."""
+    base = MPCConfig(workspace_min_m=WORKSPACE_MIN_M, workspace_max_m=WORKSPACE_MAX_M)
+    interpreted = PoseMPC(base)
+    compiled = PoseMPC(MPCConfig(**{**base.__dict__, "jit": True}))
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        p = rng.uniform(LO + 0.1, HI - 0.1)
+        R = Rotation.from_rotvec(rng.normal(size=3)).as_matrix()
+        p_goal = rng.uniform(LO + 0.1, HI - 0.1)
+        R_goal = Rotation.from_rotvec(rng.normal(size=3)).as_matrix()
+        v = np.zeros(3)
+        interpreted.reset()
+        compiled.reset()
+        for _ in range(15):  # a receding-horizon run: warm starts included
+            a = interpreted.solve(p, v, R, p_goal, R_goal)
+            b = compiled.solve(p, v, R, p_goal, R_goal)
+            assert a.status == b.status and a.iterations == b.iterations
+            assert np.array_equal(a.waypoints, b.waypoints)
+            assert np.array_equal(a.velocities_m_s, b.velocities_m_s)
+            assert np.array_equal(a.accels_m_s2, b.accels_m_s2)
+            p, R, v = a.waypoints[0, :3, 3], a.waypoints[0, :3, :3], a.velocities_m_s[0]

@@ -9,7 +9,7 @@ it from simulator ground truth instead, for debugging perception — never for r
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +90,8 @@ class SimSession:
         self.initial_held: str | None = None
         self._start_of: str | None = None  # the task whose start `initial_*` came from
         self._start_snapshot: WorldSnapshot | None = None  # `mark_start`'s, for task oracles
+        # the last perceived graph: (world.state_key(), with colour, graph), see `graph`
+        self._last_graph: tuple[Hashable, bool, SceneGraph] | None = None
 
     @property
     def scene(self) -> SceneSpec:
@@ -130,6 +132,7 @@ class SimSession:
             self._start_of,
         )
         self.perception.reset()
+        self._last_graph = None
 
     def observe(self, cameras: tuple[str, ...] | None = None, colour: bool = True) -> Observation:
         """RGB-D (+ segmentation in simulation) of the session's cameras and proprioception.
@@ -147,7 +150,15 @@ class SimSession:
         `colour=False` may leave out light states (see `observe`)."""
         if self.graph_source == "truth":
             return truth_of_world(self.world)
-        return self.perception.update(self.observe(colour=colour))
+        # perceived once per state of the world: the loop's graph before a skill is the
+        # executor's first view, the executor's last view the loop's graph after it
+        key = self.world.state_key()
+        last = self._last_graph
+        if last is not None and last[0] == key and (last[1] or not colour):
+            return last[2]
+        graph = self.perception.update(self.observe(colour=colour))
+        self._last_graph = (key, colour, graph)
+        return graph
 
     def view(self, colour: bool = True) -> SceneView:
         return view_of(self.graph(colour))

@@ -79,6 +79,7 @@ class ExecutorConfig:
     event_check_delay_s: float = 0.3  # check again this long after a waypoint or gripper event
     max_controller_failures: int = 10
     orientation_tolerance_rad: float = math.radians(5.0)
+    mpc_jit: bool = False  # MPCConfig.jit: compile the MPC to C (~10 CPU-s once per process)
 
 
 @dataclass
@@ -218,7 +219,9 @@ class Executor:
         else:
             out = self._run_osc(skill, targets, p_grasp, t0)
         self.backend.hold_joints(self._q_in_range())
-        view1 = self._view(colour=False)  # boxes only (the target's displacement)
+        # the target's displacement needs boxes only; with colour this view is also the
+        # scene graph the caller perceives next (a simulated session perceives once per state)
+        view1 = self._view(colour=True)
         displacement = None
         if skill.target_object in view1.boxes:
             moved = view1.boxes[skill.target_object].centroid_m - target_centroid0
@@ -547,6 +550,7 @@ class Executor:
                 w_effort=hp.w_effort,
                 workspace_min_m=tuple(lo),
                 workspace_max_m=tuple(hi),
+                jit=self.config.mpc_jit,
             )
         )
         cfg, w = self.config, self.backend

@@ -6,6 +6,11 @@ posture with a small cost (chooses among IK branches, keeps away from singularit
 `ConfigurationLimit` (joint range) and a `VelocityLimit` (|Δq| ≤ velocity_scale·qd_max·dt).
 `step` is one control tick of a streaming controller; `solve` iterates ticks until the pose is
 within tolerance, so its q path is itself executable at `dt_s`.
+
+The QP is assembled here (`ArmIK._solve_qp`) with mink's arithmetic in mink's order, so its
+solution is the one `mink.solve_ik` returns, bit for bit (tests/test_control_ik.py checks): mink's
+general plumbing (problem objects, limit checks, constant rows rebuilt every call) cost more
+than the QP itself at 50 ticks per second.
 """
 
 from __future__ import annotations
@@ -13,7 +18,9 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+import daqp
 import mink
+import mujoco
 import numpy as np
 
 from mars_skills.control.arm_model import N_ARM, ArmModel
@@ -21,6 +28,7 @@ from mars_skills.control.se3 import rotation_angle
 from mars_skills.robots import JOINT_NAMES, TCP_SITE
 
 _QP_SOLVER = "daqp"
+_DAQP_NO_LOWER_BOUND = -1e30  # what qpsolvers passes daqp for a row with an upper bound only
 
 
 class IKStatus(enum.Enum):
@@ -104,6 +112,72 @@ class ArmIK:
         self._tasks = [self._frame_task, self._posture_task]
         self._step_max = self._qd_max * config.dt_s
         self._site = arm.tcp_site_id
+        self._init_qp()
+
+    def _init_qp(self) -> None:
+        """What `_solve_qp` reuses every tick: the constant rows of the QP (the posture task's
+        weighted Jacobian, the limits' G and the velocity bounds), as mink builds them."""
+        limit, velocity = self._limits
+        assert isinstance(limit, mink.ConfigurationLimit)
+        assert isinstance(velocity, mink.VelocityLimit)
+        model = self.arm.model
+        if limit.projection_matrix is None or velocity.projection_matrix is None:
+            raise ValueError("ArmIK: every arm joint needs a position range and a speed limit")
+        simple = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        if model.neq > 0 or not all(int(t) in simple for t in model.jnt_type):
+            raise ValueError("ArmIK: the arm model must have hinge or slide joints only")
+        self._limit, self._velocity = limit, velocity
+        posture_jacobian = np.eye(model.nv)  # PostureTask.compute_jacobian
+        self._posture_weighted_jacobian = self._posture_task.cost[:, None] * posture_jacobian
+        self._G = np.vstack(
+            [
+                limit.projection_matrix,
+                -limit.projection_matrix,
+                velocity.projection_matrix,
+                -velocity.projection_matrix,
+            ]
+        )
+        dt = self.config.dt_s
+        self._h_velocity = [dt * velocity.limit, dt * velocity.limit]
+        self._n_rows = self._G.shape[0]
+
+    def _solve_qp(self) -> np.ndarray | None:
+        """`mink.solve_ik(configuration, tasks, dt, "daqp", damping, limits=limits)` at the
+        configuration's q (the tangent velocity v, (6,) rad/s), or None when the QP fails."""
+        c, cfg = self._configuration, self.config
+        model, q = c.model, c.q
+        # FrameTask.compute_qp_residual
+        wj_frame, we_frame, mu_frame = self._frame_task.compute_qp_residual(c)
+        # PostureTask: error q ⊖ q_rest; Jacobian I (Task._weighted_residual)
+        posture = self._posture_task
+        error = np.empty(model.nv)
+        mujoco.mj_differentiatePos(model, error, 1.0, posture.target_q, q)
+        we_posture = posture.cost * (-posture.gain * error)
+        mu_posture = posture.lm_damping * float(we_posture @ we_posture)
+        # solve_ik._compute_qp_objective
+        mu_total = 0.0
+        mu_total += mu_frame
+        mu_total += mu_posture
+        W = np.vstack([wj_frame, self._posture_weighted_jacobian])
+        H = W.T @ W
+        f = -(np.concatenate([we_frame, we_posture]) @ W)
+        H.flat[:: model.nv + 1] += cfg.damping + mu_total
+        # ConfigurationLimit.compute_qp_inequalities, then VelocityLimit's constant bounds
+        limit = self._limit
+        to_upper, from_lower = np.empty(model.nv), np.empty(model.nv)
+        mujoco.mj_differentiatePos(model, to_upper, 1.0, q, limit.upper)
+        mujoco.mj_differentiatePos(model, from_lower, 1.0, limit.lower, q)
+        p_min = limit.gain * from_lower[limit.indices]
+        p_max = limit.gain * to_upper[limit.indices]
+        h = np.hstack([p_max, p_min, *self._h_velocity])
+        # qpsolvers.solvers.daqp_.daqp_solve_problem
+        blower = np.full(self._n_rows, _DAQP_NO_LOWER_BOUND)
+        sense = np.zeros(self._n_rows, dtype=np.intc)
+        x, _, exitflag, _ = daqp.solve(H, f, self._G, h, blower, sense, primal_start=None)
+        if exitflag <= 0:
+            return None
+        v: np.ndarray = x / cfg.dt_s
+        return v
 
     def _errors(self, T_world_target: np.ndarray) -> tuple[float, float]:
         d = self._configuration.data
@@ -120,16 +194,8 @@ class ArmIK:
 
     def _tick(self, q: np.ndarray) -> np.ndarray | None:
         """One QP step from q (configuration already at q); None when the QP fails."""
-        try:
-            v = mink.solve_ik(
-                self._configuration,
-                self._tasks,
-                self.config.dt_s,
-                _QP_SOLVER,
-                damping=self.config.damping,
-                limits=self._limits,
-            )
-        except mink.NoSolutionFound:
+        v = self._solve_qp()
+        if v is None:
             return None
         dq = np.clip(v * self.config.dt_s, -self._step_max, self._step_max)
         q_new = np.clip(q + dq, self.arm.q_min_rad, self.arm.q_max_rad)

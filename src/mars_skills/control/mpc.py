@@ -29,13 +29,21 @@ limit hits for `sqpmethod` + `qrqp` with a Gauss-Newton Hessian (measured on one
 `mars_skills.bench.control`). Each solve starts from the previous solution shifted by one step
 (warm start: the primal guess; an interior-point method gains little from more); `reset()`
 drops it. `solver="ipopt"` is kept as a slower, independent cross-check.
+
+`MPCConfig.jit` compiles the NLP's functions (cost, constraints and their derivatives) to C
+with the system's C compiler, once per process and structure (about 10 CPU-s): each solve then
+costs about a quarter less, with the same numbers, to the bit (no fused multiply-add; see
+tests/test_control_mpc.py). Without a working compiler it falls back to CasADi's interpreter.
 """
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import functools
+import tempfile
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -68,7 +76,8 @@ class MPCStatus(enum.Enum):
 class MPCConfig:
     """Horizon `horizon` steps of `dt_s` seconds; limits per axis; weights of the cost above;
     workspace box (world frame, m; the z minimum is the floor or table height); solver
-    options (`solver`, `max_iterations`, `tolerance`)."""
+    options (`solver`, `max_iterations`, `tolerance`, `jit`: compile the NLP to C, see the
+    module docstring)."""
 
     horizon: int = 10
     dt_s: float = 0.05
@@ -85,6 +94,7 @@ class MPCConfig:
     solver: MPCSolver = "fatrop"
     max_iterations: int = 100
     tolerance: float = 1e-7
+    jit: bool = False
 
     def __post_init__(self) -> None:
         positive = ("dt_s", "max_speed_m_s", "max_accel_m_s2", "max_angular_speed_rad_s")
@@ -181,11 +191,18 @@ def _mat_to_quat(R: np.ndarray) -> np.ndarray:
 _N_WEIGHTS = 5  # w_position, w_orientation, w_effort, w_terminal, w_velocity
 
 
+# C flags of the JIT: optimized, and no contraction of a*b+c into one fused multiply-add
+# (rounded once, not twice), so the compiled functions compute what CasADi's interpreter does;
+# no cleanup by CasADi: `_solver` builds in a temporary folder and removes it itself
+_JIT_OPTIONS: dict[str, Any] = {"flags": ["-O2", "-ffp-contract=off"], "cleanup": False}
+
+
 @functools.lru_cache(maxsize=32)
 def _solver(
-    N: int, dt: float, solver: MPCSolver, max_iterations: int, tolerance: float
+    N: int, dt: float, solver: MPCSolver, max_iterations: int, tolerance: float, jit: bool
 ) -> ca.Function:
-    """The NLP and its solver for one structure, built once per process (tens of ms).
+    """The NLP and its solver for one structure, built once per process (tens of ms; with
+    `jit` about 10 CPU-s, or CasADi's interpreter with a warning if compiling fails).
 
     The weights, the start state and the goal are parameters and the bounds are inputs, so
     skills that differ only in those share one compiled solver."""
@@ -238,6 +255,28 @@ def _solver(
                 "mu_init": 1e-3,
             }
         }
+    if jit:
+        compiled: dict[str, Any] = {
+            "jit": True,
+            "compiler": "shell",
+            "jit_options": _JIT_OPTIONS,
+            "jit_cleanup": False,  # the folder below goes, with the library already loaded
+        }
+        # CasADi writes its C file and the library into the working directory: build in a
+        # temporary one, removed once the library is loaded
+        try:
+            with (
+                tempfile.TemporaryDirectory(
+                    prefix="mars_mpc_jit_", ignore_cleanup_errors=True
+                ) as d,
+                contextlib.chdir(d),
+            ):
+                return ca.nlpsol("pose_mpc", solver, nlp, opts | compiled)
+        except RuntimeError as e:
+            why = str(e).strip().splitlines()[-1][:200]
+            warnings.warn(
+                f"MPC: compiling the NLP failed ({why}); using CasADi's interpreter", stacklevel=2
+            )
     return ca.nlpsol("pose_mpc", solver, nlp, opts)
 
 
@@ -248,7 +287,12 @@ class PoseMPC:
     def __init__(self, config: MPCConfig) -> None:
         self.config = config
         self._solver = _solver(
-            config.horizon, config.dt_s, config.solver, config.max_iterations, config.tolerance
+            config.horizon,
+            config.dt_s,
+            config.solver,
+            config.max_iterations,
+            config.tolerance,
+            config.jit,
         )
         self._weights = np.array(
             [

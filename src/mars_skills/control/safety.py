@@ -216,21 +216,21 @@ class RuntimeMonitor:
     def check(
         self, time_s: float, q: np.ndarray, qd: np.ndarray, contact_force_n: float
     ) -> SafetyEvent | None:
-        if not (
-            np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and math.isfinite(contact_force_n)
-        ):
+        # runs every control tick (every torque period under OSC): array methods, which
+        # cost less than numpy's module functions on six numbers
+        if not (np.isfinite(q).all() and np.isfinite(qd).all() and math.isfinite(contact_force_n)):
             return SafetyEvent("non_finite", "the arm's state is not finite", time_s)
-        bad = np.flatnonzero((q < self._lo) | (q > self._hi))
-        if bad.size:
-            j = int(bad[0])
+        outside = (q < self._lo) | (q > self._hi)
+        if outside.any():
+            j = int(np.flatnonzero(outside)[0])
             return SafetyEvent(
                 "joint_limit",
                 f"joint {j + 1} at {math.degrees(q[j]):.1f}° is outside its limits",
                 time_s,
             )
-        fast = np.flatnonzero(np.abs(qd) > self._vmax)
-        if fast.size:
-            j = int(fast[0])
+        fast = np.abs(qd) > self._vmax
+        if fast.any():
+            j = int(np.flatnonzero(fast)[0])
             return SafetyEvent(
                 "joint_velocity",
                 f"joint {j + 1} moves at "

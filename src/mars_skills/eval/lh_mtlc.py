@@ -275,9 +275,12 @@ def _run_sequence(
 
 def _session(robot: str, sensing: Sensing) -> tuple[Any, dict[str, Any]]:
     from mars_skills.backends.sim import SimSession
+    from mars_skills.control.executor import ExecutorConfig
     from mars_skills.sim.tasks import tasks_for
 
-    session = SimSession(SCENE, robot=robot, **sensing.session_kwargs())
+    # thousands of subtasks per process: compiling the MPC once pays for itself many times
+    executor = ExecutorConfig(mpc_jit=True)
+    session = SimSession(SCENE, robot=robot, executor=executor, **sensing.session_kwargs())
     return session, {t.name: t for t in tasks_for(session.scene, robot)}
 
 

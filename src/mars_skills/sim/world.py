@@ -186,6 +186,17 @@ class World:
             _as_slice(self._arm_vadr),
             _as_slice(self._arm_act),
         )
+        if not all(isinstance(i, slice) for i in (self._arm_q, self._arm_v, self._arm_u)):
+            raise MarsError("the arm's joints and motors must be consecutive in the model")
+        # the arm's rows of the data arrays the joint hold reads and writes every physics
+        # step, as views (MjData's arrays never move; a slice gives a view)
+        d = self.data
+        self._arm_qpos, self._arm_qvel, self._arm_bias, self._arm_ctrl = (
+            d.qpos[self._arm_q],
+            d.qvel[self._arm_v],
+            d.qfrc_bias[self._arm_v],
+            d.ctrl[self._arm_u],
+        )
         if self.robot.gripper == "vacuum":
             self._vac_act = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "robot/vacuum")
             self._pad_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "robot/suction_pad")
@@ -307,11 +318,12 @@ class World:
 
     def step(self, n: int = 1) -> None:
         """Advance physics `n` timesteps, applying the arm command and the indicator logic."""
+        m, d = self.model, self.data
         for _ in range(n):
             self._apply_arm_command()
             if self._vacuum_cmd:
                 self._update_seal()
-            mujoco.mj_step(self.model, self.data)
+            mujoco.mj_step(m, d)
             if self._indicator_on:
                 self._sync_indicators()
 
@@ -371,31 +383,28 @@ class World:
 
     def _apply_arm_command(self) -> None:
         if self._torque_mode:
-            tau = self._tau_cmd
-        else:
-            # runs every physics step: slices, not index arrays, and no np.clip (each costs
-            # more than the arithmetic)
-            # and into preallocated buffers, in the same order of operations as
-            # tau = min(max(kp (q* - q) + kd (qd* - qd) + bias, -tau_max), tau_max)
-            d = self.data
-            a, b = self._buf_a, self._buf_b
-            np.subtract(self._q_hold, d.qpos[self._arm_q], out=a)
-            np.multiply(self._kp, a, out=a)
-            np.sqrt(d.M[self._arm_mdiag], out=b)  # joint-space inertia seen by each joint
-            np.multiply(self._kd_per_sqrt_m, b, out=b)  # kd = 2 ζ √(kp m)
-            b *= np.subtract(self._qd_hold, d.qvel[self._arm_v], out=self._buf_c)
-            a += b
-            a += d.qfrc_bias[self._arm_v]
-            self._q_hold += np.multiply(self._qd_hold, self._dt_s, out=b)
-            np.maximum(a, self._neg_torque_max_nm, out=a)
-            tau = np.minimum(a, self.torque_max_nm, out=a)
-        self.data.ctrl[self._arm_u] = tau
+            self._arm_ctrl[:] = self._tau_cmd
+            return
+        # runs every physics step: views of the arm's rows, not index arrays, and no np.clip
+        # (each costs more than the arithmetic), into preallocated buffers, in the same order
+        # of operations as tau = min(max(kp (q* - q) + kd (qd* - qd) + bias, -tau_max), tau_max)
+        a, b = self._buf_a, self._buf_b
+        np.subtract(self._q_hold, self._arm_qpos, out=a)
+        np.multiply(self._kp, a, out=a)
+        np.sqrt(self.data.M[self._arm_mdiag], out=b)  # joint-space inertia seen by each joint
+        np.multiply(self._kd_per_sqrt_m, b, out=b)  # kd = 2 ζ √(kp m)
+        b *= np.subtract(self._qd_hold, self._arm_qvel, out=self._buf_c)
+        a += b
+        a += self._arm_bias
+        self._q_hold += np.multiply(self._qd_hold, self._dt_s, out=b)
+        np.maximum(a, self._neg_torque_max_nm, out=a)
+        np.minimum(a, self.torque_max_nm, out=self._arm_ctrl)
 
     def joint_positions(self) -> np.ndarray:
-        return self.data.qpos[self._arm_qadr].copy()
+        return self._arm_qpos.copy()
 
     def joint_velocities(self) -> np.ndarray:
-        return self.data.qvel[self._arm_vadr].copy()
+        return self._arm_qvel.copy()
 
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(p_world_tcp (3,) m, R_world_tcp (3, 3)) of the `robot/tcp` site."""
@@ -532,7 +541,9 @@ class World:
         on_arm = obj == self.robot_index
         if self.robot.gripper == "vacuum" and self._held in self._free_index:
             on_arm |= obj == self._held
-        pick = on_arm[:, 0] != on_arm[:, 1]
+        pick = np.flatnonzero(on_arm[:, 0] != on_arm[:, 1])
+        if len(pick) == 0:
+            return 0.0
         pull_n, on_pad = 0.0, np.zeros(len(geoms), dtype=bool)
         if self.robot.gripper == "vacuum" and d.ctrl[self._vac_act] > 0.0:
             # MuJoCo's adhesion: actuator force split evenly over the cup body's contacts,
@@ -543,13 +554,15 @@ class World:
         total = np.zeros(3)
         f6 = np.zeros(6)
         frames = d.contact.frame[: d.ncon]
-        for i in np.flatnonzero(pick):
-            mujoco.mj_contactForce(m, d, int(i), f6)
+        for i, pad, arm_is_2 in zip(
+            pick.tolist(), on_pad[pick].tolist(), on_arm[pick, 1].tolist(), strict=True
+        ):
+            mujoco.mj_contactForce(m, d, i, f6)
             frame = frames[i].reshape(3, 3)
             f_world = frame.T @ f6[:3]  # on geom 2, contact frame -> world
-            if on_pad[i]:  # normal (frame row 0) points from geom 1 to geom 2
+            if pad:  # normal (frame row 0) points from geom 1 to geom 2
                 f_world = f_world - pull_n * frame[0]
-            total += f_world if on_arm[i, 1] else -f_world
+            total += f_world if arm_is_2 else -f_world
         return float(np.linalg.norm(total))
 
     @property
