@@ -199,3 +199,23 @@ def test_a_subtask_without_reset_starts_with_the_arm_at_home():
         config = LoopConfig(trials=1, max_skills=1, reset=False, images=False)
         run_loop(session, "open the drawer", _Done(), None, config)
         assert np.max(np.abs(session.world.joint_positions() - q_home)) < 0.05
+
+
+def test_a_second_run_with_the_same_cache_runs_no_cell_again(tmp_path):
+    """Cells are keyed by content: the learning phase and each chain cell of a second run hit
+    the cells the first run kept (a temporary folder's path in a key would miss every one)."""
+    kwargs = dict(
+        chains=2,
+        variants=("no_monitor",),
+        learn_tasks=("open_drawer",),
+        max_skills=2,
+        batch=1,
+        cache_dir=tmp_path / "cells",
+    )
+    first = lh_mtlc.run(**kwargs)
+    kept = {p.name: p.read_bytes() for p in (tmp_path / "cells").glob("*.json")}
+    assert len(kept) == 3  # the learning phase and two chain cells
+    second = lh_mtlc.run(**kwargs)
+    assert {p.name: p.read_bytes() for p in (tmp_path / "cells").glob("*.json")} == kept
+    assert second["variants"] == first["variants"]
+    assert second["learning"] == first["learning"]

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import collections
 import json
-import shutil
 import tempfile
 import time
 from collections.abc import Mapping, Sequence
@@ -330,6 +329,26 @@ def learn(
     }
 
 
+Documents = Mapping[str, str]
+"""A skill memory's documents: file name -> JSON text (what `SkillMemory` keeps on disk)."""
+
+
+def learn_cell(
+    robot: str,
+    sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
+    max_skills: int = MAX_SKILLS,
+    tasks: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """The learning phase as a cell: {learning: `learn`'s dict, memory: its documents}. The
+    chain cells carry the documents themselves, so their cache keys are the memory's content,
+    the same in every run (a temporary folder's path would change every key)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "learned"
+        learning = learn(robot, folder, sensing, max_skills, tasks)
+        documents = {f.name: f.read_text(encoding="utf-8") for f in sorted(folder.glob("*.json"))}
+    return {"learning": learning, "memory": documents}
+
+
 # ---------------------------------------------------------------------------------------------
 # Evaluation cells
 
@@ -338,13 +357,13 @@ def run_chains(
     variant: str,
     numbered: Sequence[tuple[int, Chain]],
     robot: str,
-    memory_dir: str | None,
+    memory: Documents | None,
     phrasings: Phrasings,
     sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
     max_skills: int = MAX_SKILLS,
 ) -> dict[str, Any]:
     """One cell: the chains `numbered` ((index among CALVIN's chains, chain) pairs) for one
-    variant, each from its start scene and a fresh copy of the memory in `memory_dir` (None: no
+    variant, each from its start scene and a fresh memory of the documents `memory` (None: no
     memory); the index picks the phrasings and seeds the monitor. Returns {variant, chains:
     [{index, state_index, result, subtasks}], perception, wall_s}."""
     from mars_skills.memory import SkillMemory
@@ -357,12 +376,13 @@ def run_chains(
             _reset_to(session, dict(chain.state), seed=i)
             texts = [instruction_for(t, i, phrasings) for t in chain.tasks]
             with tempfile.TemporaryDirectory() as tmp:
-                memory = None
-                if memory_dir is not None:
-                    shutil.copytree(memory_dir, Path(tmp) / "memory")
-                    memory = SkillMemory(Path(tmp) / "memory")
+                store = None
+                if memory is not None:
+                    for name, text in memory.items():
+                        (Path(tmp) / name).write_text(text, encoding="utf-8")
+                    store = SkillMemory(Path(tmp))
                 done = _run_sequence(
-                    session, by_name, chain.tasks, texts, variant, i, memory, max_skills
+                    session, by_name, chain.tasks, texts, variant, i, store, max_skills
                 )
             out.append(
                 {
@@ -444,17 +464,17 @@ def run(
     phrasings = dict(instructions) if instructions is not None else default_phrasings()
     t0 = time.perf_counter()
     runner = make_runner(workers, ray=ray, cache_dir=cache_dir, progress=progress)
-    with tempfile.TemporaryDirectory() as tmp:
-        memory_dir = Path(tmp) / "learned"
-        learning = learn(robot, memory_dir, sensing, max_skills, learn_tasks)
-        numbered = list(enumerate(calvin_chains.chains(count)[:chains]))
-        batches = [numbered[i : i + batch] for i in range(0, len(numbered), batch)]
-        jobs = [
-            (v, b, robot, str(memory_dir), phrasings, sensing, max_skills)
-            for v in variants
-            for b in batches
-        ]
-        cells = runner.map(run_chains, jobs, label="lh-mtlc")
+    learn_tasks = tuple(learn_tasks) if learn_tasks is not None else None
+    (learned,) = runner.map(
+        learn_cell, [(robot, sensing, max_skills, learn_tasks)], label="lh-mtlc learning"
+    )
+    learning, memory = learned["learning"], learned["memory"]
+    numbered = list(enumerate(calvin_chains.chains(count)[:chains]))
+    batches = [numbered[i : i + batch] for i in range(0, len(numbered), batch)]
+    jobs = [
+        (v, b, robot, memory, phrasings, sensing, max_skills) for v in variants for b in batches
+    ]
+    cells = runner.map(run_chains, jobs, label="lh-mtlc")
     return {
         "benchmark": "lh_mtlc",
         "agents": "offline (rule-based, not a language model)",
