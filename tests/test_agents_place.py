@@ -211,3 +211,46 @@ def test_a_remembered_cabinet_place_is_not_reused_where_the_door_is_now():
         for n in graph.nodes
     )
     assert not _fits(learned, PLACE, graph.model_copy(update={"nodes": nodes}), None)
+
+
+def test_a_side_held_place_that_hits_the_wall_on_its_way_down_is_let_go_over_the_top():
+    """Held from the side (the tool and wrist beside the object, at its height), a place
+    stopped on its way down into the bin is next let go with the object's bottom just over
+    the bin's top, the approach above it, x and y unchanged."""
+    robot = RobotSummary(
+        name="rebel",
+        gripper="vacuum",
+        tcp_m=(0.35, 0.0, 0.6),
+        holding=True,
+        base_m=(0.0, 0.0, 0.4),
+        forward=(1.0, 0.0, 0.0),
+        left=(0.0, 1.0, 0.0),
+    )
+    thing, bin_ = _node("thing", (0.4, 0.0, 0.55)), _node("bin", (0.0, 0.4, 0.45))
+    graph = SceneGraph(time_s=0.0, nodes=(thing, bin_), robot=robot)
+    intent = Intent(family="place", target="thing", destination="bin", into=True)
+    grasp = {"candidate": "facing/45", "offset_m": [0, 0, 0], "pitch_deg": 7.0}
+    skill = place(intent, graph, "rebel", grasp)
+    ctx = MonitorContext(
+        instruction="put the thing into the bin",
+        skill=skill,
+        report=_stopped_descending(skill),
+        graph_before=graph,
+        graph_after=graph,
+        diff=GraphDiff(),
+        image_before=None,
+        image_after=None,
+        robot="rebel",
+        gripper="vacuum",
+    )
+    verdict = OfflineMonitor(seed=0).evaluate(ctx)
+    assert verdict.outcome == "failure" and DESCENT_HIT in verdict.feedback
+    refined = verdict.refined
+    assert refined is not None and refined.name.endswith("__over_top"), refined
+    wps, old = refined.controller.inputs.waypoints, skill.controller.inputs.waypoints
+    hang = robot.tcp_m[2] - (thing.centroid_m[2] - thing.extents_m[2] / 2)
+    # offsets are from the bin's top: the object's bottom 2 cm over it at the release
+    assert math.isclose(wps[1].offset_m[2], hang + 0.02, abs_tol=1e-3), wps[1].offset_m
+    assert wps[0].offset_m[2] >= wps[1].offset_m[2] + 0.05 - 1e-9
+    assert wps[1].offset_m[:2] == old[1].offset_m[:2]
+    assert refined.grasp_pose == skill.grasp_pose

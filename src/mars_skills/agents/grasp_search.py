@@ -17,7 +17,8 @@ footprint still lies inside the destination's (`PLACE_MARGIN_M` from its edges),
 the approach above it down to `PLACE_CLEAR_M` over the destination's top, both chosen from
 the perceived boxes after the place was reported blocked. A place stopped by a collision on
 its way down from the approach (`DESCENT_HIT`: something hangs over the release point, a
-roof over a shelf's back) gets only the nearer release point.
+roof over a shelf's back) gets only the nearer release point; an object held from the side
+(the tool and wrist beside it, at its height) is let go over the destination's top instead.
 
 `adapt_pick` and `adapt_place` are the planner's steps (its first skill for such a shape);
 `family_variants` and `place_variants` add the monitor's variants after a failure.
@@ -53,6 +54,9 @@ approach."""
 PLACE_MOVE_MIN_M = 0.005
 """A place variant moves a waypoint at least this far (m) from the failed skill's: less is
 perception's noise between attempts, the same place again."""
+PLACE_APPROACH_M = 0.05
+"""A raised release's approach stays at least this far (m) above it: the object comes down
+onto the release point, not across it."""
 DESCENT_HIT = "on the way down to the release point"
 """What the monitor's diagnosis says of a place stopped by a collision after its approach
 above the destination (`place_variants` moves the release point then)."""
@@ -176,12 +180,12 @@ def place_variants(skill: Skill, graph: SceneGraph, why: str) -> list[Skill]:
     (`DESCENT_HIT`) only nearer, where the tool clears what hangs over the destination's
     back. Each sets its waypoints from the perceived boxes (not from the failed skill's),
     starting where the template lets go (`reference.open_spot`), so a failed variant
-    proposes the same skills again and the search moves on."""
+    proposes the same skills again and the search moves on. An object held from the side
+    gets, after `DESCENT_HIT` only, its release raised over the destination's top
+    (`_over_top`)."""
     descent = DESCENT_HIT in why
     if ("blocked" not in why and not descent) or graph.robot is None:
         return []
-    if skill.grasp_pose.candidate not in ("top", "rim"):
-        return []  # a side-held object is carried turned about the base (templates.place)
     doc: dict[str, Any] = skill.model_dump(mode="json")
     wps = [dict(w) for w in doc["controller"]["inputs"]["waypoints"]]
     at = [i for i, w in enumerate(wps) if w.get("reference") == "object"]
@@ -191,6 +195,12 @@ def place_variants(skill: Skill, graph: SceneGraph, why: str) -> list[Skill]:
     if held is None or dest is None:
         return []
     hang = graph.robot.tcp_m[2] - (held.centroid_m[2] - held.extents_m[2] / 2)
+    if skill.grasp_pose.candidate not in ("top", "rim"):
+        # a side-held object is carried turned about the base (templates.place), with the
+        # tool and wrist beside it at its own height: lowered into a container they meet its
+        # wall, so after a collision on the way down it is let go over the destination's top
+        raised = _over_top(skill, doc, wps, at, hang, graph) if descent else None
+        return [raised] if raised is not None else []
     above = wps[at[0]]["offset_m"][2]
     release = wps[at[-1]]["offset_m"]
     low = max(hang + PLACE_CLEAR_M, release[2] + 0.01)  # object-frame z: over the top
@@ -225,6 +235,37 @@ def place_variants(skill: Skill, graph: SceneGraph, why: str) -> list[Skill]:
             # the offsets are the centre's: held off the TCP, shift them so
             out.append(adapt_place(Skill.model_validate(d), graph))
     return out
+
+
+def _over_top(
+    skill: Skill,
+    doc: dict[str, Any],
+    wps: list[dict[str, Any]],
+    at: list[int],
+    hang_m: float,
+    graph: SceneGraph,
+) -> Skill | None:
+    """The place `skill` (its `doc` and waypoints `wps`; `at` those at the destination) with
+    its release point raised until the held object's bottom is `PLACE_CLEAR_M` over the
+    destination's top (`hang_m`: how far the object hangs below the TCP), the approach above
+    it at least `PLACE_APPROACH_M` higher; x and y as they were. None when the release is that
+    high already."""
+    new = [dict(w) for w in wps]
+    z = round(hang_m + PLACE_CLEAR_M, 4)  # object-frame z of the release: over the top
+    over, release = new[at[0]]["offset_m"], new[at[-1]]["offset_m"]
+    new[at[0]]["offset_m"] = [over[0], over[1], round(max(over[2], z + PLACE_APPROACH_M), 4)]
+    if z - release[2] < PLACE_MOVE_MIN_M:
+        return None
+    new[at[-1]]["offset_m"] = [release[0], release[1], z]
+    d = {
+        **doc,
+        "controller": {
+            **doc["controller"],
+            "inputs": {**doc["controller"]["inputs"], "waypoints": new},
+        },
+        "name": f"{skill.name.split('__')[0]}__over_top",
+    }
+    return adapt_place(Skill.model_validate(d), graph)
 
 
 def adapt_place(skill: Skill, graph: SceneGraph) -> Skill:
