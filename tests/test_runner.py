@@ -179,3 +179,55 @@ def test_cli_cache_resumes_table2(capsys: pytest.CaptureFixture[str], tmp_path: 
     assert code == 0 and cell.stat().st_mtime_ns == stamp  # taken from the cache, not rerun
     a, b = json.loads(first), json.loads(second)
     assert a["cells"] == b["cells"] and a["table"] == b["table"]
+
+
+_KILLED_PARENT = """
+import multiprocessing, sys, threading, time
+from mars_skills.eval.runner import PoolEngine
+
+if __name__ == "__main__":
+    cells = PoolEngine(2).run(time.sleep, [(120,), (120,)])
+    threading.Thread(target=lambda: list(cells), daemon=True).start()
+    while len(multiprocessing.active_children()) < 2:
+        time.sleep(0.05)
+    time.sleep(1.0)  # the workers' initializers have run
+    pids = [p.pid for p in multiprocessing.active_children() if p.name.startswith("Spawn")]
+    print(" ".join(map(str, pids)), flush=True)
+    time.sleep(120)
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")  # a zombie has exited; nobody may reap it in a container
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads process states from /proc")
+def test_pool_workers_exit_when_their_parent_is_killed(tmp_path: Path) -> None:
+    """A parent killed with SIGKILL cannot shut its pool down: its workers notice within a
+    few seconds and exit, instead of computing cells nobody collects."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "parent.py"
+    script.write_text(_KILLED_PARENT)
+    with subprocess.Popen(
+        [sys.executable, str(script)], stdout=subprocess.PIPE, text=True
+    ) as parent:
+        try:
+            assert parent.stdout is not None
+            pids = [int(p) for p in parent.stdout.readline().split()]
+            assert len(pids) == 2 and all(_alive(p) for p in pids)
+            parent.send_signal(signal.SIGKILL)
+            parent.wait(10)
+            deadline = time.monotonic() + 10
+            while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert not any(_alive(p) for p in pids), pids
+        finally:
+            parent.kill()

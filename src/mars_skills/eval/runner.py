@@ -15,6 +15,8 @@ import multiprocessing
 import os
 import re
 import socket
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -102,7 +104,8 @@ class PoolEngine:
         pool = ProcessPoolExecutor(
             min(self.workers, len(jobs)),
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=one_render_thread,
+            initializer=_pool_worker,
+            initargs=(os.getpid(),),
         )
         try:
             with _one_thread_per_library():  # the workers spawn during the first submits
@@ -121,6 +124,24 @@ class PoolEngine:
                     yield i, result
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+
+
+PARENT_CHECK_S = 1.0
+"""How often (s) a pool worker checks that the process that started it is still alive."""
+
+
+def _pool_worker(parent_pid: int) -> None:
+    """A pool worker's initializer: one render thread, and an exit (status 1) within
+    `PARENT_CHECK_S` of its parent's death. Killed with SIGTERM or SIGKILL, a parent cannot shut
+    its pool down, and its workers would go on computing cells nobody collects."""
+    one_render_thread()
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="mars-parent-watch", daemon=True).start()
 
 
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
