@@ -19,7 +19,10 @@ handle, the light it drives), never from its name.
    its noun ("the drawer open", "the block lying in …", "ninety degrees"). General English
    nouns name by kind, never by class: "object"/"item"/"thing" any movable object, "cube" a
    box-like one (best one with nearly equal sides); "it" with nothing else to move is the
-   held object; "the other one" repeats the noun before it.
+   held object; "the other one" repeats the noun before it. A relative clause ("the block
+   that lies in …"), a measure ("a quarter turn", "a bit to the right"), a part of an extent
+   ("the top of the stack", "the desk surface") and a colour said after the noun ("the block
+   in red") name no object of their own.
 3. The action: a named jointed part (or its handle, or the light it drives) with an
    open/close/slide/press/switch verb operates that mechanism; otherwise the verbs and the
    prepositions pick lift, place (the object after "in"/"on" is the destination), push,
@@ -50,6 +53,7 @@ from mars_skills.agents.words import (
     CLOSE,
     COLOURS,
     DETERMINERS,
+    DOWN,
     FILLER,
     GENERIC_NOUNS,
     LIFT,
@@ -57,15 +61,18 @@ from mars_skills.agents.words import (
     NUMBERS,
     OPEN,
     OTHER,
+    PART_WORDS,
     PLACE,
     PREP_INTO,
     PREP_ONTO,
     PREPS,
     PRONOUNS,
     PUSH,
+    RELATIVE,
     ROTATE,
     SHAPE_NOUNS,
     SIZES,
+    STATES_AFTER_NOUN,
     STATES_OFF,
     STATES_ON,
     SWITCH,
@@ -211,17 +218,23 @@ class Mention:
     words: tuple[str, ...]
     start: int
     prep: str | None
+    end: int = 0  # the index after its last word
 
 
 def _mentions(toks: list[str], vocab_words: set[str]) -> list[Mention]:
     out: list[Mention] = []
     i = 0
+    ended = -1  # where the last noun phrase ended
+    carried: str | None = None  # "on the top of X": the preposition goes on to X
     while i < len(toks):
         t = toks[i]
+        if t in RELATIVE and i == ended:
+            i += 1  # "the block that lies in …": a relative clause, not "that" object
+            continue
         after_det = t in DETERMINERS
         verb_here = (i == 0 or toks[i - 1] in CLAUSE_START) and t in STATES_ON | STATES_OFF
         starts = after_det or (
-            t in vocab_words
+            (t in vocab_words or singular(t) in vocab_words)  # "stack blocks"
             and t not in VERBS
             and t not in BOUNDARY
             and t not in FILLER
@@ -236,23 +249,42 @@ def _mentions(toks: list[str], vocab_words: set[str]) -> list[Mention]:
             w = toks[j]
             if phrase and w not in vocab_words and _ends_phrase(w, after_det):
                 break  # "the drawer open", "the block lying in …", "the block you hold"
+            if not phrase and w in CLAUSE | ROTATE | PUSH and w not in vocab_words:
+                break  # "a quarter turn", "give it a push", "that is": no object
             if not after_det and w in VERBS and phrase:
                 break
             if w not in NP_FILLER:
                 phrase.append(singular(w))
             j += 1
+        if phrase and set(phrase) <= SIZES:
+            phrase = []  # "a little to the right": a measure, not an object
+        if len(phrase) > 1 and phrase[-1] in PART_WORDS and phrase[-1] not in vocab_words:
+            phrase.pop()  # "the desk surface", "the table top": the desk, the table
+        k = i - 1
+        while k >= 0 and toks[k] in FILLER:
+            k -= 1
+        prep = toks[k] if k >= 0 and toks[k] in PREPS else None
+        if phrase and set(phrase) <= PART_WORDS - vocab_words and toks[j : j + 1] == ["of"]:
+            carried, phrase = prep, []  # "off the top of the stack": off the stack
         if phrase:
-            k = i - 1
-            while k >= 0 and toks[k] in FILLER:
-                k -= 1
-            prep = toks[k] if k >= 0 and toks[k] in PREPS else None
             if prep in ("on", "off") and k >= 1 and toks[k - 1] in SWITCH:
                 prep = None  # "switch on the lamp": a state, not a place
+            if prep == "in" and k >= 1 and toks[k - 1] in PUSH:
+                prep = None  # "push in the drawer": a particle of the verb, not a place
             if prep == "of" and k >= 2 and toks[k - 1] == "top" and toks[k - 2] in PREP_ONTO:
                 prep = "on"  # "on top of X" puts onto X
+            if prep == "of" and carried is not None:
+                prep = carried
+            carried = None
             if t in OTHER:
                 phrase.insert(0, "other")
-            out.append(Mention(tuple(phrase), i, prep))
+            if (
+                out and prep in ("in", "of") and set(phrase) <= COLOURS and out[-1].end == k
+            ):  # "the block in red", "the block of red colour": a colour of the block
+                out[-1] = Mention(tuple(phrase) + out[-1].words, out[-1].start, out[-1].prep, j)
+            else:
+                out.append(Mention(tuple(phrase), i, prep, j))
+            ended = j
         i = max(j, i + 1)
     return out
 
@@ -265,6 +297,8 @@ def _ends_phrase(word: str, after_det: bool) -> bool:
         or word in NUMBERS
         or word.isdigit()
         or (after_det and word in VERBS)
+        or (word.endswith("s") and (word[:-1] in VERBS or word[:-2] in VERBS))  # "turns on"
+        or word in STATES_AFTER_NOUN  # "the led go dark"
         or (len(word) > 5 and word.endswith(("ing", "ly")))  # "lying", "slowly"
         or (len(word) > 4 and word.endswith("ed"))  # "closed", "placed"
     )
@@ -348,18 +382,27 @@ def _grip_point(part: ObjectNode) -> str:
     return a.handle if a is not None and a.handle else part.id
 
 
-def _state(has: set[str]) -> Direction:
+def _state(has: set[str], lever: bool = True) -> Direction:
     """on/off asked for: "off" and its kin win over "on" ("switch the lamp off"); with no
-    such word, a lever pushed "down" is off, else on."""
-    if has & STATES_OFF:
+    such word, a lever pushed "down" (or "lowered") is off, else on; a button pressed down is
+    pressed, whichever way it toggles."""
+    if has & STATES_OFF or "out" in has:  # "until the light goes out"
         return "off"
     if has & STATES_ON:
         return "on"
-    return "off" if "down" in has and "up" not in has else "on"
+    return "off" if lever and has & DOWN and "up" not in has else "on"
 
 
-def _operate(part: ObjectNode, has: set[str], text: str) -> Intent | None:
-    """The intent for operating the jointed `part`, or None if no verb asks for it."""
+def _said_outside(toks: list[str], mentions: list[Mention]) -> set[str]:
+    """The words not inside a noun phrase ("light" in "the light switch" names, it does not
+    ask for light)."""
+    inside = {k for m in mentions for k in range(m.start, m.end)}
+    return {t for k, t in enumerate(toks) if k not in inside}
+
+
+def _operate(part: ObjectNode, has: set[str], text: str, states: set[str]) -> Intent | None:
+    """The intent for operating the jointed `part`, or None if no verb asks for it; `states`
+    the words said outside noun phrases, which ask for on or off."""
     a = part.articulation
     assert a is not None
     direction: Direction = "left" if "left" in has else "right" if "right" in has else ""
@@ -367,13 +410,20 @@ def _operate(part: ObjectNode, has: set[str], text: str) -> Intent | None:
     if a.kind in ("push_toggle", "level_toggle"):
         fam: Family = "press_button" if a.kind == "push_toggle" else "switch_light"
         return Intent(
-            fam, part.id, direction=_state(has), text=text, part=part.id, indicator=a.drives
+            fam,
+            part.id,
+            direction=_state(states, lever=a.kind == "level_toggle"),
+            text=text,
+            part=part.id,
+            indicator=a.drives,
         )
     if a.kind == "pull_out":
         if has & CLOSE or ("push" in has and not direction):
             return Intent("close_drawer", grip, text=text, part=part.id)
-        if has & OPEN:
+        if has & OPEN or (has & PUSH and "out" in has):  # "slide out the drawer"
             return Intent("open_drawer", grip, text=text, part=part.id)
+        if has & PUSH and not direction and "out" not in has:  # "slide the drawer back in"
+            return Intent("close_drawer", grip, text=text, part=part.id)
         return None
     if a.kind == "side_slide":
         if direction:
@@ -394,7 +444,8 @@ def candidates(m: Mention, graph: SceneGraph, vocab: list[_Entry]) -> list[str]:
     return [best] + sorted(i for i, s in scores.items() if s == scores[best] and i != best)
 
 
-_NOT_OBJECTS = HAND_WORDS | {"stack", "pile", "tower"}  # "off the stack", "in your hand"
+# "off the stack", "in your hand", "up in the air", "move your arm to …"
+_NOT_OBJECTS = HAND_WORDS | {"stack", "pile", "tower", "air", "arm"}
 _UNSTACK_WITH = {"off", "remove", "take", "separate", "split", "from", "apart"}
 
 
@@ -410,7 +461,7 @@ def _phrases(toks: list[str], vocab_words: set[str]) -> tuple[list[Mention], boo
             held_ref = held_ref or words[-1] in HAND_WORDS
             continue
         if words:
-            out.append(Mention(words, m.start, m.prep))
+            out.append(Mention(words, m.start, m.prep, m.end))
     return out, held_ref
 
 
@@ -420,7 +471,7 @@ def _other_one(mentions: list[Mention]) -> list[Mention]:
     out: list[Mention] = []
     for m in mentions:
         if set(m.words) <= OTHER and out:
-            m = Mention(("other", out[-1].words[-1]), m.start, m.prep)
+            m = Mention(("other", out[-1].words[-1]), m.start, m.prep, m.end)
         out.append(m)
     return out
 
@@ -443,8 +494,17 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
     # the held object, when the words fit it and say so, or it is what a place would move
     # ("put the block in the drawer" while one is held: that one)
     prefer_held = held_ref or stacking or bool(has & PLACE)
+    held_entry = next((e for e in vocab if e.id == held), None)
     resolved = [
-        (m, held if held in c and m.prep not in into_words and prefer_held else c[0])
+        (
+            m,
+            held
+            if held is not None
+            and _fits(m, held_entry, c, vocab_words)
+            and m.prep not in into_words
+            and prefer_held
+            else c[0],
+        )
         for m, c in choices.items()
     ]
     # "another block", "the other block": one the words fit that is not the held one
@@ -452,7 +512,8 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
         (m, next((c for c in choices[m] if c != held), oid) if "other" in m.words else oid)
         for m, oid in resolved
     ]
-    if not resolved:
+    # "stack it", "unstack them": with nothing named, the held object, the stack there is
+    if not resolved and not ("unstack" in has or (stacking and held is not None)):
         names = sorted({_name_of(graph, e.id) for e in vocab if e.seen})
         raise GroundingError(
             f"the instruction names no object; the scene has: {', '.join(names) or 'nothing'}"
@@ -463,17 +524,33 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
         m.prep in PREP_INTO | PREP_ONTO for m, _ in resolved
     )
     # "push the block into the drawer": a free object moved into something is a place
+    # (not when what is pushed is a jointed part: "push the drawer back into the desk")
+    moved = [oid for m, oid in resolved if m.prep not in into_words]
     placing = placing or (
-        bool(has & PUSH) and any(m.prep in PREP_INTO for m, _ in resolved) and not direction
+        bool(has & PUSH)
+        and any(m.prep in PREP_INTO for m, _ in resolved)
+        and not direction
+        and not (moved and all(_mechanism(graph, oid) is not None for oid in moved))
     )
     all_parts = all(_mechanism(graph, oid) is not None for _, oid in resolved)
-    lifting = bool(has & LIFT) and not (has & (OPEN | CLOSE)) and not all_parts
+    # "pull the block out of the drawer": the object pulled is a free one, so it is lifted
+    first, first_oid = resolved[0] if resolved else (None, "")
+    pulled_out = (
+        first is not None
+        and "pull" in has
+        and "out" in has
+        and first.prep is None
+        and _mechanism(graph, first_oid) is None
+        and not has & (LIFT | PLACE | PUSH | ROTATE)
+    )
+    lift_verb = bool(has & LIFT) or pulled_out
+    lifting = (bool(has & LIFT) and not (has & (OPEN | CLOSE)) and not all_parts) or pulled_out
     # a jointed part (or its handle, or its light) named with a verb that operates it
     if not placing and not lifting:
         for _, oid in resolved:
             part = _mechanism(graph, oid)
             if part is not None:
-                intent = _operate(part, has, instruction)
+                intent = _operate(part, has, instruction, _said_outside(toks, mentions))
                 if intent is not None:
                     return intent
     free = [(m, oid) for m, oid in resolved if _mechanism(graph, oid) is None]
@@ -494,7 +571,7 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
         "unstack" in has
         or (stacking and has & _UNSTACK_WITH)
         or (not stacking and has & {"separate", "split"})
-        or (off_movable and has & (LIFT | {"remove"}))
+        or (off_movable and has & (LIFT | PUSH | {"remove"}))  # "move the top block off it"
         or ("top" in has and has & LIFT and _on_another(graph, fits or targets))
     ):
         return Intent("unstack", _upper(graph, fits or targets) or "", text=instruction)
@@ -502,6 +579,8 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
         top = held if held is not None and held in fits else (targets[0] if targets else None)
         named = [d for d in dests if d != top] + [t for t in targets if t != top]
         base = named[0] if named else stack_base(graph, fits, top)
+        if base is None and not resolved:  # "stack it": on any movable object that has room
+            base = stack_base(graph, [n.id for n in graph.nodes if _movable(n)], top)
         if top is not None and base is not None and base != top:
             return Intent("stack", top, destination=base, text=instruction)
         raise GroundingError("name the two objects to stack, e.g. 'stack the red X on the blue X'")
@@ -514,7 +593,7 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
     target = targets[0]
     if has & ROTATE and not placing:
         return Intent("rotate", target, direction=direction or "left", text=instruction)
-    if has & PUSH and direction and not placing:
+    if has & (PUSH | {"pull"}) and direction and not placing:  # "pull the block left"
         return Intent("push", target, direction=direction, text=instruction)
     if placing or ((has & PLACE) and len(resolved) >= 2):
         others = [d for d in dests if d != target] + [o for _, o in resolved if o != target]
@@ -522,8 +601,11 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
             dest = others[0]
             prep = next((m.prep for m, oid in resolved if oid == dest), None)
             into = prep in PREP_INTO or (prep is None and _hollow(graph, dest))
+            # "return the block to the drawer": to a container is into it
+            into = into or (prep == "to" and (_hollow(graph, dest) or _drawer(graph, dest)))
             mine = next((choices[m] for m, oid in free if oid == target), [target])
-            if held not in mine and len(mine) > 1:  # "the block": the one nearest its goal
+            # "the block": the one nearest its goal (the held one if it is held)
+            if target != held and held not in mine and len(mine) > 1:
                 target = nearest(graph, mine, dest)
             theirs = next((choices[m] for m, oid in resolved if oid == dest), [dest])
             if not into and len(theirs) > 1:  # "on another block": one with a clear top
@@ -541,11 +623,30 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
                 elif door.articulation.kind != "pull_out":
                     dest = door.id
             return Intent("place", target, destination=dest, text=instruction, into=into)
-    if has & LIFT or has & PLACE:
+    if lift_verb or has & PLACE:
         return Intent("lift", target, text=instruction)
     raise GroundingError(
         f"no action recognised in {instruction!r}; say e.g. 'put the X in the Y', "
         "'open the X', 'push the X left', 'lift the X'"
+    )
+
+
+def _fits(m: Mention, held: _Entry | None, best: list[str], vocab_words: set[str]) -> bool:
+    """Whether the held object is one `m` may mean: among its best names, or a shape noun that
+    is no object's name fits it ("put the cube in the drawer" while holding a block that is
+    not the most cube-like)."""
+    if held is None:
+        return False
+    head = m.words[-1]
+    shape = head in SHAPE_NOUNS and head not in vocab_words
+    return held.id in best or (shape and _score(m, held) is not None)
+
+
+def _drawer(graph: SceneGraph, oid: str) -> bool:
+    """Whether `oid` is a part that pulls out (a drawer: things go into it)."""
+    part = _mechanism(graph, oid)
+    return (
+        part is not None and part.articulation is not None and part.articulation.kind == "pull_out"
     )
 
 

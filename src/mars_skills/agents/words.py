@@ -14,6 +14,14 @@ VARIANTS = {
     "leftward": "left",
     "rightwards": "right",
     "rightward": "right",
+    "left-hand": "left",
+    "right-hand": "right",
+    "lefthand": "left",
+    "righthand": "right",
+    "upwards": "up",
+    "upward": "up",
+    "downwards": "down",
+    "downward": "down",
     "anticlockwise": "left",
     "counterclockwise": "left",
     "counter-clockwise": "left",
@@ -35,6 +43,14 @@ VARIANTS = {
     "cupboard": "cabinet",  # the same piece of furniture
     "opened": "open",
     "closed": "close",
+    "upper": "top",
+    "uppermost": "top",
+    "topmost": "top",
+    "tabletop": "table",
+    "desktop": "desk",
+    "coloured": "colored",  # British spelling; "the red coloured block" is the red block
+    "colour": "color",
+    "different": "other",  # "on a different block"
 }
 # head nouns that name any movable object ("the grasped object", "place the item in …")
 GENERIC_NOUNS = {"object", "item", "thing", "piece", "part"}
@@ -72,7 +88,8 @@ DETERMINERS = {
     "their",
     "another",
 }
-OTHER = {"another", "other"}  # "on another block": not the one already named or held
+# "on another block", "off the bottom one": not the one already named or held
+OTHER = {"another", "other", "bottom"}
 FILLER = {
     "please",
     "could",
@@ -117,6 +134,8 @@ FILLER = {
     "currently",
     "still",
     "being",
+    "colored",
+    "color",  # "the block of red colour"
 }
 NP_FILLER = FILLER - {"can"}  # after "the", "can" is a can
 PREP_INTO = {"in", "into", "inside", "within"}
@@ -147,14 +166,42 @@ PREPS = (
         "behind",
         "until",
         "using",
+        "along",
+        "across",
+        "through",
+        "around",
+        "against",
+        "between",
+        "above",
+        "beneath",
+        "underneath",
+        "outside",
     }
 )
 DIRECTIONS = {"left", "right"}
-STATES_ON = {"on", "activate", "enable", "light", "illuminate"}
+DOWN = {"down", "lower"}  # a lever pushed down or lowered: off
+STATES_ON = {"on", "activate", "enable", "light", "illuminate", "shine", "glow"}
 STATES_OFF = {"off", "deactivate", "disable", "dark", "extinguish"}
+# state words that end a noun phrase after its noun ("make the led go dark"); "light" is
+# also a noun ("the green light"), "on"/"off" are prepositions already
+STATES_AFTER_NOUN = (STATES_ON | STATES_OFF) - {"on", "off", "light"}
 OPEN = {"open", "pull", "extend"}
 CLOSE = {"close", "shut"}
-LIFT = {"lift", "raise", "pick", "grab", "grasp", "take", "hold", "elevate", "get", "remove"}
+LIFT = {
+    "lift",
+    "raise",
+    "pick",
+    "grab",
+    "grasp",
+    "take",
+    "hold",
+    "elevate",
+    "get",
+    "remove",
+    "retrieve",
+    "fetch",
+    "collect",
+}
 PLACE = {
     "put",
     "place",
@@ -170,8 +217,12 @@ PLACE = {
     "stow",
     "carry",
     "leave",
+    "release",
+    "lay",
+    "position",
+    "return",
 }
-PUSH = {"push", "shove", "nudge", "slide", "sweep", "shift", "move"}
+PUSH = {"push", "shove", "nudge", "slide", "sweep", "shift", "move", "drag"}
 ROTATE = {"rotate", "turn", "twist", "spin"}
 PRESS = {"press", "hit", "tap", "click", "depress", "push"}
 SWITCH = {"switch", "flip", "toggle", "turn", "activate", "deactivate", "enable", "disable"}
@@ -214,6 +265,23 @@ CLAUSE = {
     "degree",
     "half",
     "quarter",
+    "once",
+    "twice",
+    "more",
+    "bit",  # "a bit to the right"
+    "tad",
+    "slightly",
+    "have",  # "the block you have (got)"
+    "has",
+    "got",
+    # verbs of a clause after the noun ("so that the led goes off")
+    "goes",
+    "comes",
+    "becomes",
+    "stays",
+    "falls",
+    "lands",
+    "needs",
 }
 NUMBERS = {
     "one",
@@ -233,6 +301,9 @@ NUMBERS = {
 }
 
 
+# a part of an object's extent, not an object: "the top of the stack", "the desk surface"
+PART_WORDS = {"top", "surface", "bottom", "middle", "center", "centre", "edge", "front", "rear"}
+RELATIVE = {"that", "which", "who"}  # after a noun phrase: a clause about it follows
 CLAUSE_START = {",", ";", "and", "then", "to", "please"}
 PRONOUNS = {"it", "this", "that"}  # with nothing else named to move: the held object
 
@@ -254,8 +325,14 @@ def fold(word: str) -> str:
 
 
 def tokens(text: str) -> list[str]:
-    """Lower-case words and the punctuation that ends a phrase, English variants folded."""
-    return [fold(t) for t in re.findall(r"[a-z0-9][a-z0-9'\-]*|[,.;!?]", text.lower())]
+    """Lower-case words and the punctuation that ends a phrase, English variants folded
+    ("pink-coloured" is "pink")."""
+    text = re.sub(r"\b([a-z]+)-colou?red\b", r"\1", text.lower().replace("\u2019", "'"))
+    text = re.sub(r"\blet go( of)?\b", "release", text)
+    text = re.sub(r"\b(counter|anti)[\s-]+clockwise\b", "counterclockwise", text)
+    text = re.sub(r"'re\b", " are", re.sub(r"'m\b", " am", re.sub(r"'ve\b", " have", text)))
+    text = re.sub(r"\b(it|that|what|which)'s\b", r"\1 is", text)
+    return [fold(t) for t in re.findall(r"[a-z0-9][a-z0-9'\-]*|[,.;!?]", text)]
 
 
 def direction_said(text: str) -> str:
