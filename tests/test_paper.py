@@ -170,8 +170,15 @@ def test_unknown_table_names_the_valid_ones(
 
 def test_tables_from_a_small_real_table2_run(tmp_path: Path) -> None:
     """Table II for one row (the cube, UR10), every variant, 1 trial, seed 0: the
-    end-to-end `--quick --tables 2` takes ~2 minutes on two cores, so the rows are cut."""
-    result = paper.run((2, 3), quick=True, tasks=["Pick and Place Cube"])
+    end-to-end `--quick --tables 2` takes ~2 minutes on two cores, so the rows are cut. Run
+    again with the same cache, it runs no cell and gives the same tables."""
+    cache = tmp_path / "cells"
+    result = paper.run((2, 3), quick=True, tasks=["Pick and Place Cube"], cache_dir=cache)
+    kept = {f.name: f.read_bytes() for f in cache.glob("*.json")}
+    assert len(kept) == 3  # one cell per variant
+    again = paper.run((2, 3), quick=True, tasks=["Pick and Place Cube"], cache_dir=cache)
+    assert {f.name: f.read_bytes() for f in cache.glob("*.json")} == kept
+    assert again["tables"] == result["tables"]
     assert set(result["tables"]) == {"II"}  # Table III has no cube row
     t = result["tables"]["II"]
     assert t["agents"] == "offline (rule-based, not a language model)"

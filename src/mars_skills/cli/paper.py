@@ -9,8 +9,10 @@ from typing import Annotated
 import typer
 
 from mars_skills.cli.common import (
+    CacheOpt,
     JsonOpt,
     NoiseOpt,
+    RayOpt,
     SegmenterChoice,
     SegmenterOpt,
     out,
@@ -66,6 +68,8 @@ def eval_paper(
     workers: Annotated[int, typer.Option(min=1, help="Worker processes.")] = 1,
     segmenter: SegmenterOpt = SegmenterChoice.sim,
     noise: NoiseOpt = None,
+    ray: RayOpt = None,
+    cache: CacheOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """The paper's Tables II (with/without monitor), III (with/without memory) and IV
@@ -73,6 +77,7 @@ def eval_paper(
     paper's, with Wilson intervals for rates and seeded bootstrap intervals for T_S and
     average length."""
     from mars_skills.eval import paper, table2
+    from mars_skills.eval.runner import make_runner
     from mars_skills.outputs import check_writable_dir
 
     which = parse_tables(tables)
@@ -80,6 +85,7 @@ def eval_paper(
     sense = sensing(segmenter, noise)
     rows = None if not task else [r.name for r in table2.select(task)]
     check_writable_dir(out_dir, "--out")
+    make_runner(workers, ray=ray, cache_dir=cache)  # checks --ray before any work
     if 4 in which:
         paper.import_lh_mtlc()  # not there yet: one line before any table runs
     result = paper.run(
@@ -90,6 +96,9 @@ def eval_paper(
         sensing=sense,
         tasks=rows,
         chains=chains,
+        ray=ray,
+        cache_dir=cache,
+        progress=True,
     )
     written = paper.write(result, out_dir)
     if as_json:

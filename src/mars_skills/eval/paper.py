@@ -132,9 +132,11 @@ def _run_rows(
     seeds: tuple[int, ...],
     workers: int,
     sensing: Sensing,
+    engine: dict[str, Any],
 ) -> tuple[dict[tuple[str, str], list[dict[str, Any]]], dict[str, str], list[dict[str, Any]]]:
     """Run each row's wanted variants, grouped into one `table2.run` per (trial count,
-    variants); returns the cells by (row, variant), each row's robot, and the raw results."""
+    variants); returns the cells by (row, variant), each row's robot, and the raw results.
+    `engine`: `ray`, `cache_dir` and `progress` for the runner (`eval.runner.make_runner`)."""
     from mars_skills.eval import table2
 
     groups: dict[tuple[int, tuple[str, ...]], list[str]] = {}
@@ -146,7 +148,13 @@ def _run_rows(
     raw = []
     for (n, variants), tasks in groups.items():
         result = table2.run(
-            trials=n, seeds=seeds, variants=variants, workers=workers, tasks=tasks, sensing=sensing
+            trials=n,
+            seeds=seeds,
+            variants=variants,
+            workers=workers,
+            tasks=tasks,
+            sensing=sensing,
+            **engine,
         )
         raw.append(result)
         for c in result["cells"]:
@@ -155,7 +163,7 @@ def _run_rows(
 
 
 def _table_iv(
-    chains: int, quick: bool, workers: int, sensing: Sensing
+    chains: int, quick: bool, workers: int, sensing: Sensing, engine: dict[str, Any]
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Table IV from `lh_mtlc.run` (our figures beside the paper's), and its raw result.
     `quick` learns only the tasks the chains hold."""
@@ -172,6 +180,7 @@ def _table_iv(
         robot=LH_MTLC_ROBOT,
         workers=workers,
         sensing=sensing,
+        **engine,
         **kwargs,
     )
     return table_iv(raw), raw
@@ -235,11 +244,17 @@ def run(
     sensing: Sensing = Sensing(),  # noqa: B008 (frozen)
     tasks: Sequence[str] | None = None,
     chains: int | None = None,
+    ray: str | None = None,
+    cache_dir: Path | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """The tables asked for (numbers of `TABLES`), as described in the module's docstring;
     `quick` runs 1 trial per row, seed 0 and 2 chains. `workers` goes to the benchmarks.
     `tasks` (Table II row names) keeps only those rows of Tables II and III; their means are
-    then over those rows, the paper's too. `chains`: Table IV's (default `CHAINS`, quick 2)."""
+    then over those rows, the paper's too. `chains`: Table IV's (default `CHAINS`, quick 2).
+    `ray`, `cache_dir` and `progress` go to every benchmark's runner: with a cache, a rerun
+    after an interruption runs only the cells not yet kept."""
+    engine: dict[str, Any] = {"ray": ray, "cache_dir": cache_dir, "progress": progress}
     t0 = time.perf_counter()
     if quick:
         seeds = (0,)
@@ -265,7 +280,7 @@ def run(
     }
     records = []
     if wanted:
-        cells, robots, raw = _run_rows(wanted, trials, seeds, workers, sensing)
+        cells, robots, raw = _run_rows(wanted, trials, seeds, workers, sensing, engine)
         records += [r["perception"] for r in raw]
         perception = perceived_with([r["perception"] for r in raw], sensing)
         out["raw"]["table2"] = raw
@@ -293,7 +308,7 @@ def run(
             out["tables"]["III"] = {**t, "agents": OUR_AGENTS, "perception": perception}
     if 4 in tables:
         n = chains or (QUICK_CHAINS if quick else CHAINS)
-        iv, raw_iv = _table_iv(n, quick, workers, sensing)
+        iv, raw_iv = _table_iv(n, quick, workers, sensing, engine)
         out["tables"]["IV"] = iv
         out["raw"]["lh_mtlc"] = raw_iv
         if raw_iv.get("perception"):
