@@ -485,6 +485,8 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
     has = set(toks)
     vocab = _vocabulary(graph)
     vocab_words = {w for e in vocab for w in e.words}
+    # "the tabletop", "the benchtop": the top of an object the scene names
+    toks = [_part_of(t, vocab_words) for t in toks]
     mentions, held_ref = _phrases(toks, vocab_words)
     mentions = _other_one(mentions)
     held = held_object(graph)
@@ -629,6 +631,18 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
         f"no action recognised in {instruction!r}; say e.g. 'put the X in the Y', "
         "'open the X', 'push the X left', 'lift the X'"
     )
+
+
+def _part_of(word: str, vocab_words: set[str]) -> str:
+    """`word` written as one compound of a scene word and a part word ("tabletop": "table"),
+    as that scene word; else `word`."""
+    if word in vocab_words:
+        return word
+    for part in PART_WORDS:
+        stem = word.removesuffix(part)
+        if stem != word and stem in vocab_words:
+            return stem
+    return word
 
 
 def _fits(m: Mention, held: _Entry | None, best: list[str], vocab_words: set[str]) -> bool:

@@ -46,8 +46,6 @@ VARIANTS = {
     "upper": "top",
     "uppermost": "top",
     "topmost": "top",
-    "tabletop": "table",
-    "desktop": "desk",
     "coloured": "colored",  # British spelling; "the red coloured block" is the red block
     "colour": "color",
     "different": "other",  # "on a different block"
