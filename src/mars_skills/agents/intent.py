@@ -634,7 +634,7 @@ def ground(instruction: str, graph: SceneGraph) -> Intent:
 
 
 def _part_of(word: str, vocab_words: set[str]) -> str:
-    """`word` written as one compound of a scene word and a part word ("tabletop": "table"),
+    """`word` written as one compound of a scene word and a part word ("benchtop": "bench"),
     as that scene word; else `word`."""
     if word in vocab_words:
         return word
