@@ -11,7 +11,7 @@ import pytest
 from mars_skills.agents.grasp_search import DESCENT_HIT
 from mars_skills.agents.intent import Intent
 from mars_skills.agents.offline import OfflineMonitor, _fits
-from mars_skills.agents.protocol import MonitorContext
+from mars_skills.agents.protocol import MonitorContext, Verdict
 from mars_skills.agents.reference import BOARD_MARGIN_M
 from mars_skills.agents.templates import place
 from mars_skills.control.report import ExecutionReport, Telemetry
@@ -42,19 +42,22 @@ def _node(name: str, xyz: tuple[float, float, float]) -> ObjectNode:
     )
 
 
+REBEL_HOLDING = RobotSummary(
+    name="rebel",
+    gripper="vacuum",
+    tcp_m=(0.35, 0.0, 0.6),
+    holding=True,
+    base_m=(0.0, 0.0, 0.4),
+    forward=(1.0, 0.0, 0.0),
+    left=(0.0, 1.0, 0.0),
+)
+
+
 @pytest.mark.parametrize("candidate", ["facing/45", "top"])
 def test_a_side_grasp_is_carried_round_the_base(candidate: str) -> None:
     """Held at bearing 0° from the base, placed at bearing 90°: a side grasp's tool turns 90°
     with the arm's base joint; a top grasp keeps its yaw."""
-    robot = RobotSummary(
-        name="rebel",
-        gripper="vacuum",
-        tcp_m=(0.35, 0.0, 0.6),
-        holding=True,
-        base_m=(0.0, 0.0, 0.4),
-        forward=(1.0, 0.0, 0.0),
-        left=(0.0, 1.0, 0.0),
-    )
+    robot = REBEL_HOLDING
     graph = SceneGraph(
         time_s=0.0,
         nodes=(_node("thing", (0.4, 0.0, 0.55)), _node("bin", (0.0, 0.4, 0.45))),
@@ -173,14 +176,12 @@ def _stopped_descending(skill: Skill) -> ExecutionReport:
     )
 
 
-def test_a_place_that_hits_something_on_its_way_down_is_let_go_nearer_the_robot():
-    """On a table (no door), a place stopped by a collision on its descent is moved toward
-    the robot's base next, not only slowed down: what it hit hangs over the release point."""
-    graph = _cabinet(cube_x_m=None)
-    graph = graph.model_copy(update={"nodes": tuple(n for n in graph.nodes if n.id != "door")})
-    skill = place(PLACE, graph, "ur10e")
+def _judge_stopped_descending(
+    instruction: str, skill: Skill, graph: SceneGraph, robot: str, gripper: str
+) -> Verdict:
+    """The offline monitor's verdict on `skill` stopped on its way down, the scene unchanged."""
     ctx = MonitorContext(
-        instruction=PLACE.text,
+        instruction=instruction,
         skill=skill,
         report=_stopped_descending(skill),
         graph_before=graph,
@@ -188,10 +189,19 @@ def test_a_place_that_hits_something_on_its_way_down_is_let_go_nearer_the_robot(
         diff=GraphDiff(),
         image_before=None,
         image_after=None,
-        robot="ur10e",
-        gripper="parallel",
+        robot=robot,
+        gripper=gripper,
     )
-    verdict = OfflineMonitor(seed=0).evaluate(ctx)
+    return OfflineMonitor(seed=0).evaluate(ctx)
+
+
+def test_a_place_that_hits_something_on_its_way_down_is_let_go_nearer_the_robot():
+    """On a table (no door), a place stopped by a collision on its descent is moved toward
+    the robot's base next, not only slowed down: what it hit hangs over the release point."""
+    graph = _cabinet(cube_x_m=None)
+    graph = graph.model_copy(update={"nodes": tuple(n for n in graph.nodes if n.id != "door")})
+    skill = place(PLACE, graph, "ur10e")
+    verdict = _judge_stopped_descending(PLACE.text, skill, graph, "ur10e", "parallel")
     assert verdict.outcome == "failure" and DESCENT_HIT in verdict.feedback
     assert verdict.refined is not None and verdict.refined.name.endswith("__nearer")
     (_, y0), (_, y1) = _release_xy(skill), _release_xy(verdict.refined)
@@ -217,33 +227,15 @@ def test_a_side_held_place_that_hits_the_wall_on_its_way_down_is_let_go_over_the
     """Held from the side (the tool and wrist beside the object, at its height), a place
     stopped on its way down into the bin is next let go with the object's bottom just over
     the bin's top, the approach above it, x and y unchanged."""
-    robot = RobotSummary(
-        name="rebel",
-        gripper="vacuum",
-        tcp_m=(0.35, 0.0, 0.6),
-        holding=True,
-        base_m=(0.0, 0.0, 0.4),
-        forward=(1.0, 0.0, 0.0),
-        left=(0.0, 1.0, 0.0),
-    )
+    robot = REBEL_HOLDING
     thing, bin_ = _node("thing", (0.4, 0.0, 0.55)), _node("bin", (0.0, 0.4, 0.45))
     graph = SceneGraph(time_s=0.0, nodes=(thing, bin_), robot=robot)
     intent = Intent(family="place", target="thing", destination="bin", into=True)
     grasp = {"candidate": "facing/45", "offset_m": [0, 0, 0], "pitch_deg": 7.0}
     skill = place(intent, graph, "rebel", grasp)
-    ctx = MonitorContext(
-        instruction="put the thing into the bin",
-        skill=skill,
-        report=_stopped_descending(skill),
-        graph_before=graph,
-        graph_after=graph,
-        diff=GraphDiff(),
-        image_before=None,
-        image_after=None,
-        robot="rebel",
-        gripper="vacuum",
+    verdict = _judge_stopped_descending(
+        "put the thing into the bin", skill, graph, "rebel", "vacuum"
     )
-    verdict = OfflineMonitor(seed=0).evaluate(ctx)
     assert verdict.outcome == "failure" and DESCENT_HIT in verdict.feedback
     refined = verdict.refined
     assert refined is not None and refined.name.endswith("__over_top"), refined
