@@ -137,15 +137,24 @@ def graphs():
     return out
 
 
-@pytest.mark.parametrize(("task", "text"), CASES, ids=[t for _, t in CASES])
-def test_a_new_phrasing_means_what_the_projects_phrasing_means(graphs, task, text):
-    g = graphs["held"] if task in HELD_TASKS else graphs["plain"]
+def assert_means_the_same(graphs, task: str, text: str) -> None:
+    """`text` grounds as the project's phrasing of `task` does, on the desk state the task
+    starts from (a block held, two stacked, else the start)."""
+    if task == "unstack_block":
+        g = graphs["stacked"]
+    else:
+        g = graphs["held"] if task in HELD_TASKS else graphs["plain"]
     want, got = ground(INSTRUCTIONS[task], g), ground(text, g)
     if task == "stack_block":  # "on another block": placed on one, whichever has a clear top
         assert got.family in ("stack", "place") and got.target == want.target, text
         assert got.destination in ("red_block", "blue_block"), text
         return
     assert _key(got) == _key(want), text
+
+
+@pytest.mark.parametrize(("task", "text"), CASES, ids=[t for _, t in CASES])
+def test_a_new_phrasing_means_what_the_projects_phrasing_means(graphs, task, text):
+    assert_means_the_same(graphs, task, text)
 
 
 @pytest.mark.parametrize(

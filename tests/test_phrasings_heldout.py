@@ -17,9 +17,8 @@ from __future__ import annotations
 
 import pytest
 
-from mars_skills.agents.intent import ground
 from mars_skills.eval.lh_mtlc import INSTRUCTIONS
-from tests.test_phrasings_calvin import HELD_TASKS, _key, graphs  # noqa: F401 (a fixture)
+from tests.test_phrasings_calvin import assert_means_the_same, graphs  # noqa: F401 (a fixture)
 
 PHRASINGS: dict[str, list[str]] = {
     "open_drawer": [
@@ -283,13 +282,4 @@ def test_every_task_has_held_out_phrasings():
 
 @pytest.mark.parametrize(("task", "text"), CASES, ids=[t for _, t in CASES])
 def test_a_held_out_phrasing_means_what_the_projects_phrasing_means(graphs, task, text):  # noqa: F811
-    if task == "unstack_block":
-        g = graphs["stacked"]
-    else:
-        g = graphs["held"] if task in HELD_TASKS else graphs["plain"]
-    want, got = ground(INSTRUCTIONS[task], g), ground(text, g)
-    if task == "stack_block":  # "on another block": placed on one, whichever has a clear top
-        assert got.family in ("stack", "place") and got.target == want.target, text
-        assert got.destination in ("red_block", "blue_block"), text
-        return
-    assert _key(got) == _key(want), text
+    assert_means_the_same(graphs, task, text)
