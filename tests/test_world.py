@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from mars_skills.errors import UnknownNameError
+from mars_skills.sim.scene_loader import load_scene
+from mars_skills.sim.scene_spec import SceneSpec
 from mars_skills.sim.world import World
 
 SCENES_ROBOTS = [(s, r) for s in ("tabletop", "calvin") for r in ("ur10", "ur10e", "rebel")]
@@ -178,3 +180,57 @@ def test_a_held_block_counts_as_held_on_every_step():
         assert missed == 0
         session.reset(0)  # at home, near nothing: the robot touches nothing
         assert session.world.snapshot().bodies_touching("robot") == set()
+
+
+def _sleep_off(scene: str) -> SceneSpec:
+    spec = load_scene(scene)
+    return spec.model_copy(update={"sleep": False})
+
+
+def test_objects_asleep_on_the_desk_still_touch_it_for_the_oracle(make_world):
+    """MuJoCo skips collisions inside a sleeping island; ground truth must not."""
+    w: World = make_world("calvin", "ur10e")
+    assert w.scene.sleep
+    w.reset(0)
+    w.step(500)
+    blocks = [n for n in w.object_names if n.endswith("_block")]
+    asleep = [n for n in blocks if w.data.tree_asleep[w.model.body_treeid[w._body[n]]] >= 0]
+    assert asleep, "no block fell asleep: the test checks nothing"
+    awake = World(_sleep_off("calvin"), robot="ur10e")
+    awake.reset(0)
+    awake.step(500)
+    for n in asleep:
+        assert w.snapshot().touching(n) == awake.snapshot().touching(n)
+        assert w.snapshot().touching(n)  # it rests on something
+
+
+def test_a_sleeping_block_wakes_when_teleported(make_world):
+    w: World = make_world("calvin", "ur10e")
+    w.reset(0)
+    w.step(500)
+    name = next(n for n in w.object_names if n.endswith("_block"))
+    tree = w.model.body_treeid[w._body[name]]
+    assert w.data.tree_asleep[tree] >= 0
+    p, q = w.object_pose(name)
+    w.set_object_pose(name, p + np.array([0.0, 0.0, 0.05]), q)  # lift it in the air
+    w.step(200)
+    p1, _ = w.object_pose(name)
+    assert p1[2] < p[2] + 0.01, "a block teleported above the desk must fall back"
+
+
+def test_the_joint_hold_gives_the_same_torques_as_its_numpy_form(make_world):
+    """`_apply_arm_command` runs in Python floats; this is the law it must equal bit for bit."""
+    w: World = make_world("tabletop", "rebel")
+    w.reset(0)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q_star, qd_star = w.joint_positions() + rng.normal(0, 0.3, 6), rng.normal(0, 0.5, 6)
+        w.hold_joints(q_star, qd_star)
+        w.step(int(rng.integers(1, 30)))
+        q_hold = np.array(w._q_hold)
+        m = w.data.M[w._arm_mdiag]
+        tau = w._kp * (q_hold - w.joint_positions())
+        tau = tau + (w._kd_per_sqrt_m * np.sqrt(m)) * (np.array(w._qd_hold) - w.joint_velocities())
+        tau = np.clip(tau + w.data.qfrc_bias[w._arm_v], -w.torque_max_nm, w.torque_max_nm)
+        w._apply_arm_command()
+        assert np.array_equal(w.data.ctrl[w._arm_act], tau)

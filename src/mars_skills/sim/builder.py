@@ -109,6 +109,8 @@ def build_spec(scene: SceneSpec, robot: RobotSpec, vacuum_mode: VacuumMode) -> m
     spec.modelname = f"{scene.name}-{robot.name}"
     spec.option.timestep = scene.timestep_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    if scene.sleep:  # the arm has motors, so it never sleeps; resting objects and parts do
+        spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
     width = max([c.width for c in scene.cameras] + [640])
     height = max([c.height for c in scene.cameras] + [480])
     spec.visual.global_.offwidth = width

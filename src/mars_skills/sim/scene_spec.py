@@ -239,6 +239,7 @@ class SceneSpec(_Strict):
     name: str
     description: str = ""
     timestep_s: float = Field(0.002, gt=0, le=0.01)
+    sleep: bool = False  # MuJoCo's sleeping islands: bodies at rest skip physics until touched
     robot: RobotSection
     objects: tuple[ObjectSpec, ...]
     indicators: tuple[IndicatorSpec, ...] = ()

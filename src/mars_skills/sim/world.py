@@ -92,8 +92,9 @@ class World:
             raise MarsError(f"scene {self.scene.name!r} does not compile: {why}") from None
         self.data = mujoco.MjData(self.model)
         self._index()
-        self._q_hold = np.array(self.robot.q_home_rad, dtype=float)
-        self._qd_hold = np.zeros(_N_ARM)
+        # the joint hold's target and its rate, as floats: `_apply_arm_command` reads them
+        self._q_hold: list[float] = [float(q) for q in self.robot.q_home_rad]
+        self._qd_hold: list[float] = [0.0] * _N_ARM
         self._tau_cmd = np.zeros(_N_ARM)
         self._torque_mode = False
         self._indicator_on: dict[str, bool] = {}
@@ -101,6 +102,7 @@ class World:
         self._driver_pressed: dict[str, bool] = {}
         self._vacuum_cmd = False
         self._held = -1  # object index the suction cup is sealed on, -1 for none
+        self._scratch: mujoco.MjData | None = None  # for `_all_contacts`
         m = self.model
         # the file's (nominal) poses of cameras and top-level fixtures: noise moves the true ones
         self._cam_pos0, self._cam_quat0 = m.cam_pos.copy(), m.cam_quat.copy()
@@ -178,9 +180,15 @@ class World:
         self._tcp_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "robot/tcp")
         self._kp = _HOLD_KP_PER_NM * self.torque_max_nm
         self._kd_per_sqrt_m = 2.0 * _HOLD_ZETA * np.sqrt(self._kp)
-        self._neg_torque_max_nm = -self.torque_max_nm
         self._dt_s = float(m.opt.timestep)
-        self._buf_a, self._buf_b, self._buf_c = np.zeros(_N_ARM), np.zeros(_N_ARM), np.zeros(_N_ARM)
+        self._hold_gains = tuple(
+            zip(
+                self._kp.tolist(),
+                self._kd_per_sqrt_m.tolist(),
+                self.torque_max_nm.tolist(),
+                strict=True,
+            )
+        )
         self._arm_q, self._arm_v, self._arm_u = (
             _as_slice(self._arm_qadr),
             _as_slice(self._arm_vadr),
@@ -361,10 +369,9 @@ class World:
         """Joint-position mode: PD + gravity compensation tracking `q_rad` (default: where the
         arm is) moving at `qd_rad_s` (default: at rest); the target advances with that
         velocity between calls, as a streamed joint trajectory does on a real controller."""
-        self._q_hold = np.array(
-            self.data.qpos[self._arm_qadr] if q_rad is None else q_rad, dtype=float
-        )
-        self._qd_hold = np.zeros(_N_ARM) if qd_rad_s is None else np.array(qd_rad_s, dtype=float)
+        q = self.data.qpos[self._arm_qadr] if q_rad is None else q_rad
+        self._q_hold = np.asarray(q, dtype=float).tolist()
+        self._qd_hold = [0.0] * _N_ARM if qd_rad_s is None else np.asarray(qd_rad_s, float).tolist()
         self._torque_mode = False
 
     def set_joint_torques(self, tau_nm: np.ndarray) -> None:
@@ -385,20 +392,21 @@ class World:
         if self._torque_mode:
             self._arm_ctrl[:] = self._tau_cmd
             return
-        # runs every physics step: views of the arm's rows, not index arrays, and no np.clip
-        # (each costs more than the arithmetic), into preallocated buffers, in the same order
-        # of operations as tau = min(max(kp (q* - q) + kd (qd* - qd) + bias, -tau_max), tau_max)
-        a, b = self._buf_a, self._buf_b
-        np.subtract(self._q_hold, self._arm_qpos, out=a)
-        np.multiply(self._kp, a, out=a)
-        np.sqrt(self.data.M[self._arm_mdiag], out=b)  # joint-space inertia seen by each joint
-        np.multiply(self._kd_per_sqrt_m, b, out=b)  # kd = 2 ζ √(kp m)
-        b *= np.subtract(self._qd_hold, self._arm_qvel, out=self._buf_c)
-        a += b
-        a += self._arm_bias
-        self._q_hold += np.multiply(self._qd_hold, self._dt_s, out=b)
-        np.maximum(a, self._neg_torque_max_nm, out=a)
-        np.minimum(a, self.torque_max_nm, out=self._arm_ctrl)
+        # runs every physics step: in Python floats over the six joints (a numpy call costs
+        # more than the arithmetic), in the same order of operations, so the same bits, as
+        # tau = min(max(kp (q* - q) + kd (qd* - qd) + bias, -tau_max), tau_max), where
+        # kd = 2 ζ √(kp m) with m the joint-space inertia each joint sees now
+        q, qd = self._arm_qpos.tolist(), self._arm_qvel.tolist()
+        m_diag = self.data.M[self._arm_mdiag].tolist()
+        bias = self._arm_bias.tolist()
+        q_hold, qd_hold, dt_s, sqrt = self._q_hold, self._qd_hold, self._dt_s, math.sqrt
+        tau = [0.0] * _N_ARM
+        for i, (kp, kd_per_sqrt_m, tau_max) in enumerate(self._hold_gains):
+            t = kp * (q_hold[i] - q[i]) + kd_per_sqrt_m * sqrt(m_diag[i]) * (qd_hold[i] - qd[i])
+            t += bias[i]
+            q_hold[i] += qd_hold[i] * dt_s
+            tau[i] = min(max(t, -tau_max), tau_max)
+        self._arm_ctrl[:] = tau
 
     def joint_positions(self) -> np.ndarray:
         return self._arm_qpos.copy()
@@ -693,13 +701,13 @@ class World:
     # ------------------------------------------------------------------ ground truth
     def contacts(self) -> frozenset[frozenset[str]]:
         """Unordered pairs of object names in contact now ("robot", "floor" included)."""
-        d = self.data
+        d, c = self.data, self._all_contacts()
         pairs: set[frozenset[str]] = set()
         names = (*self._contact_names, FLOOR)
-        geoms = d.contact.geom[: d.ncon]
+        geoms = c.contact.geom[: c.ncon]
         objs = self.geom_object[geoms] if len(geoms) else np.zeros((0, 2), np.int32)
         keep = (
-            (d.contact.dist[: d.ncon] <= CONTACT_DIST_M)
+            (c.contact.dist[: c.ncon] <= CONTACT_DIST_M)
             & (objs != -1).all(axis=1)
             & (objs[:, 0] != objs[:, 1])
         )
@@ -713,6 +721,27 @@ class World:
                 if d.eq_active[eq]:
                     pairs.add(frozenset((name, ROBOT)))
         return frozenset(pairs)
+
+    def _all_contacts(self) -> mujoco.MjData:
+        """Data whose contact list holds every contact now: `self.data`, unless an island
+        sleeps (MuJoCo skips collisions inside sleeping islands, so a block asleep on the
+        table has no contact with it); then a scratch copy of the configuration, with
+        collision run over all geoms with sleep off."""
+        m, d = self.model, self.data
+        if d.ntree_awake == m.ntree or not m.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP:
+            return d
+        if self._scratch is None:
+            self._scratch = mujoco.MjData(m)
+        s = self._scratch
+        s.qpos[:], s.mocap_pos[:], s.mocap_quat[:] = d.qpos, d.mocap_pos, d.mocap_quat
+        flags = m.opt.enableflags
+        m.opt.enableflags = flags & ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        try:
+            mujoco.mj_kinematics(m, s)
+            mujoco.mj_collision(m, s)
+        finally:
+            m.opt.enableflags = flags
+        return s
 
     def _near_pads(self) -> set[frozenset[str]]:
         """(object, robot) pairs for objects within `CONTACT_DIST_M` of a finger pad. A closed
