@@ -234,3 +234,20 @@ def test_the_joint_hold_gives_the_same_torques_as_its_numpy_form(make_world):
         tau = np.clip(tau + w.data.qfrc_bias[w._arm_v], -w.torque_max_nm, w.torque_max_nm)
         w._apply_arm_command()
         assert np.array_equal(w.data.ctrl[w._arm_act], tau)
+
+
+def test_fixtures_moved_by_noise_move_in_a_sleeping_scene():
+    """A sleeping scene computes static bodies once per reset: the fixture shift that sensor
+    noise applies at each reset must still move the desk and what hangs on it."""
+    spec = load_scene("calvin")
+    assert spec.sleep
+    asleep = World(spec, robot="ur10e", noise="realsense")
+    awake = World(spec.model_copy(update={"sleep": False}), robot="ur10e", noise="realsense")
+    for seed in (0, 3):  # the second reset must not keep the first one's poses
+        asleep.reset(seed)
+        awake.reset(seed)
+        for name in ("desk", "drawer"):
+            b = asleep._body[name]
+            assert np.allclose(asleep.data.xpos[b], awake.data.xpos[b], atol=1e-6), (seed, name)
+        desk = asleep.model.geom_bodyid == asleep._body["desk"]
+        assert np.allclose(asleep.data.geom_xpos[desk], awake.data.geom_xpos[desk], atol=1e-6)

@@ -52,6 +52,9 @@ and objects this near a finger pad."""
 _STREAM_FIXTURES, _STREAM_CALIBRATION = 1, 2  # noise streams of a reset (`noise_rng`)
 
 
+_SLEEP = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+
+
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:
     """A slice for consecutive indices (faster to read and write), else the index array."""
     i = np.asarray(index)
@@ -272,6 +275,12 @@ class World:
         else:
             self.set_vacuum(False)
         self._sync_indicators(initial=True)
+        if shift is not None and self.model.opt.enableflags & _SLEEP:
+            # a sleeping scene computes its static bodies' poses once, at mj_resetData: the
+            # fixtures noise just moved need one pass with sleep off
+            self.model.opt.enableflags &= ~_SLEEP
+            mujoco.mj_forward(self.model, self.data)
+            self.model.opt.enableflags |= _SLEEP
         mujoco.mj_forward(self.model, self.data)
         # let free objects settle onto their supports (scene files place them a hair above),
         # so contacts exist from the first snapshot on; then restart the clock
@@ -728,14 +737,14 @@ class World:
         table has no contact with it); then a scratch copy of the configuration, with
         collision run over all geoms with sleep off."""
         m, d = self.model, self.data
-        if d.ntree_awake == m.ntree or not m.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP:
+        if d.ntree_awake == m.ntree or not m.opt.enableflags & _SLEEP:
             return d
         if self._scratch is None:
             self._scratch = mujoco.MjData(m)
         s = self._scratch
         s.qpos[:], s.mocap_pos[:], s.mocap_quat[:] = d.qpos, d.mocap_pos, d.mocap_quat
         flags = m.opt.enableflags
-        m.opt.enableflags = flags & ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        m.opt.enableflags = flags & ~_SLEEP
         try:
             mujoco.mj_kinematics(m, s)
             mujoco.mj_collision(m, s)
