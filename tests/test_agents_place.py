@@ -246,3 +246,23 @@ def test_a_side_held_place_that_hits_the_wall_on_its_way_down_is_let_go_over_the
     assert wps[0].offset_m[2] >= wps[1].offset_m[2] + 0.05 - 1e-9
     assert wps[1].offset_m[:2] == old[1].offset_m[:2]
     assert refined.grasp_pose == skill.grasp_pose
+
+
+@pytest.mark.parametrize(("robot", "candidate"), [("rebel", "facing/45"), ("ur10e", "left")])
+def test_a_side_held_place_keeps_the_wrist_over_the_container_top(robot: str, candidate: str):
+    """Held from the side, the tool and the wrist behind it are at the TCP's height: the
+    release keeps the TCP over the bin's top by the wrist's radius (the robot's declaration)
+    and 2 cm, and the object drops the rest; held from the top it goes down into the bin."""
+    from mars_skills.robots import get_robot
+
+    thing, bin_ = _node("thing", (0.4, 0.0, 0.55)), _node("bin", (0.0, 0.4, 0.45))
+    graph = SceneGraph(time_s=0.0, nodes=(thing, bin_), robot=REBEL_HOLDING)
+    intent = Intent(family="place", target="thing", destination="bin", into=True)
+    side = place(intent, graph, robot, {"candidate": candidate, "offset_m": [0, 0, 0]})
+    top = place(intent, graph, robot, {"candidate": "top", "offset_m": [0, 0, 0]})
+    # offsets are the TCP's from the bin's top; the bin's floor goal puts a top-held TCP at
+    # 3 cm over it (10 cm of object hanging below the TCP, 3 cm over the floor)
+    wrist_m = max(get_robot(robot).link_radii_m[3:])
+    assert math.isclose(side.controller.inputs.waypoints[1].offset_m[2], wrist_m + 0.02)
+    assert math.isclose(top.controller.inputs.waypoints[1].offset_m[2], 0.03, abs_tol=1e-9)
+    assert side.controller.inputs.waypoints[0].offset_m[2] >= wrist_m + 0.02 + 0.12 - 1e-9

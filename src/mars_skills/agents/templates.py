@@ -12,6 +12,8 @@ import numpy as np
 
 from mars_skills.agents.intent import Intent
 from mars_skills.agents.reference import open_spot
+from mars_skills.errors import UnknownNameError
+from mars_skills.robots import get_robot
 from mars_skills.scene.graph import ObjectNode, SceneGraph
 from mars_skills.skill import Provenance, Skill
 
@@ -34,6 +36,9 @@ TURN_DEG = 75.0
 # way, far enough from no turn at all for the monitor to tell them apart, and past CALVIN's 60°.
 TURN_SQUARE_DEG = 70.0
 SQUARE_SHARE = 0.85  # goals.SQUARE_FOOTPRINT (not imported: goals imports this module)
+TOP_DOWN_GRASPS = ("top", "rim")  # the tool comes down over the object; any other: beside it
+WALL_CLEAR_M = 0.02  # a side-held place keeps the wrist this far over a container's top
+WRIST_RADIUS_M = 0.05  # for an arm the robot catalogue does not know
 
 
 def _grasp_choice(graph: SceneGraph, node_id: str, prefer: tuple[str, ...]) -> str:
@@ -127,6 +132,10 @@ def place(
     dest = intent.destination or ""
     node, target = graph.node(intent.target), graph.node(dest)
     into = intent.into
+    grasp = grasp or {
+        "candidate": _grasp_choice(graph, intent.target, ("top",)),
+        "offset_m": [0, 0, 0],
+    }
     hang = 0.05
     if node is not None and graph.robot is not None:
         hang = graph.robot.tcp_m[2] - (node.centroid_m[2] - node.extents_m[2] / 2)
@@ -135,10 +144,11 @@ def place(
         top = target.centroid_m[2] + target.extents_m[2] / 2
         bottom_goal = (top - target.extents_m[2] + 0.03) if into else (top + 0.01)
         down = bottom_goal + hang - top
-    grasp = grasp or {
-        "candidate": _grasp_choice(graph, intent.target, ("top",)),
-        "offset_m": [0, 0, 0],
-    }
+        if into and grasp["candidate"] not in TOP_DOWN_GRASPS:
+            # held from the side, the tool and the wrist behind it point sideways at the TCP's
+            # height: lowered into a container they would meet its wall, so the TCP stays over
+            # the top by the wrist's radius and a margin, and the object drops the rest
+            down = max(down, _wrist_radius_m(robot) + WALL_CLEAR_M)
     # a side grasp's tool points sideways: carry it round the base, turned as the bearing of
     # the held object from the base turns from here to the destination, so the arm arrives in
     # about the posture it picked in
@@ -165,6 +175,16 @@ def place(
         offset=tuple(grasp.get("offset_m", (0, 0, 0))),
         pitch_deg=float(grasp.get("pitch_deg", 0.0)),  # carried the way it was picked
     )
+
+
+def _wrist_radius_m(robot: str) -> float:
+    """The radius (m) of the arm's wrist links, from its declaration; `WRIST_RADIUS_M` for an
+    arm the catalogue does not know."""
+    try:
+        spec = get_robot(robot)
+    except UnknownNameError:
+        return WRIST_RADIUS_M
+    return max(spec.link_radii_m[3:])
 
 
 def _turn_about_base_deg(
