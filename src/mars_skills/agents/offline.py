@@ -549,6 +549,7 @@ def _disturbed(ctx: MonitorContext) -> bool:
 _GRIPPER_LIMITS = (
     "wider than the gripper opens",
     "narrower than the suction cup needs",
+    "nothing flat enough to seal on",
     "cannot pinch its wall",
 )
 CLEARLY_M = 0.01  # beyond perception's size error: wider than the fingers open by this

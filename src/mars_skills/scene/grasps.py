@@ -26,6 +26,7 @@ import numpy as np
 from mars_skills.robots import RobotSpec
 from mars_skills.robots.grippers import FINGER_PAD_HALF_SIZE_M
 from mars_skills.scene.boxes import YawBox, aabb_distance_m
+from mars_skills.scene.flat_spots import FlatSpots
 from mars_skills.scene.graph import GraspCandidate, GraspName
 from mars_skills.scene.rim import rim_candidate, rim_pose
 
@@ -207,11 +208,17 @@ def relevant_obstacles(box: YawBox, obstacles: np.ndarray) -> np.ndarray:
 
 
 def grasp_candidates(
-    box: YawBox, obstacles: np.ndarray, emb: Embodiment, top_open: bool = False
+    box: YawBox,
+    obstacles: np.ndarray,
+    emb: Embodiment,
+    top_open: bool = False,
+    flat: FlatSpots | None = None,
 ) -> tuple[GraspCandidate, ...]:
     """Ranked candidates for an object with box `box`; `obstacles` (P, 2, 3) the world
     bounds of every other object's parts (for clearance); `top_open` marks a hollow top (no
-    suction face). Empty for furniture."""
+    suction face), `flat` where a suction lip finds a flat spot (None: not known). Empty
+    for furniture."""
+    flat = flat or FlatSpots()
     if max(box.extents_m[0], box.extents_m[1]) > FURNITURE_M:
         return ()
     R = box.R_world_box
@@ -236,6 +243,9 @@ def grasp_candidates(
                 reason = f"face {100 * face:.1f} cm is narrower than the suction cup needs"
             elif name == "top" and top_open:
                 reason = "open top: nothing to seal on"
+            elif (flat.top if name == "top" else flat.side) is False:
+                where = "top" if name == "top" else "sides"
+                reason = f"curved {where}: nothing flat enough to seal on"
         elif width > PARALLEL_OPENING_M - FINGER_MARGIN_M:
             reason = f"{100 * width:.1f} cm is wider than the gripper opens"
         pre = p - PREGRASP_M * approach

@@ -23,7 +23,7 @@ T = TypeVar("T")
 _LAYOUTS: dict[tuple[np.dtype, tuple[int, ...]], str] = {}  # (dtype, shape) -> its key text
 
 
-def input_key(inputs: Sequence[np.ndarray | float | bool | str]) -> bytes:
+def input_key(inputs: Sequence[np.ndarray | float | bool | str | None]) -> bytes:
     """The exact identity of some inputs: each array's dtype, shape and bytes (C order),
     each scalar's repr (floats by their exact value). The dtypes, shapes and reprs lead, so
     they fix where each array's bytes start and end."""
@@ -57,7 +57,7 @@ class LastValues(Generic[T]):
     def get(
         self,
         slot: str,
-        inputs: Sequence[np.ndarray | float | bool | str],
+        inputs: Sequence[np.ndarray | float | bool | str | None],
         fn: Callable[..., T],
         *args: object,
     ) -> T:

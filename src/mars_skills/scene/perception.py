@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -35,6 +35,7 @@ from mars_skills.observation import CameraFrame, Observation
 from mars_skills.robots import RobotSpec
 from mars_skills.scene.articulation import estimate_articulation, estimate_light
 from mars_skills.scene.boxes import YawBox, fit_model_box, fit_yaw_box, robust_top
+from mars_skills.scene.flat_spots import FlatSpots
 from mars_skills.scene.graph import (
     ArticulationState,
     GraspCandidate,
@@ -83,7 +84,8 @@ class PerceptionConfig:
     memo: bool = True
 
 
-_Fit = tuple[NodeShape, NodeSource, str, str, bool]  # a free object's fit (`_movable_fit`)
+# a free object's fit (`_movable_fit`): shape, source, label, caption, open top, flat spots
+_Fit = tuple[NodeShape, NodeSource, str, str, bool, FlatSpots]
 
 
 @dataclass
@@ -101,6 +103,7 @@ class _Seen:
     light: LightState | None = None
     top_open: bool = False
     support: bool = False
+    flat: FlatSpots = field(default_factory=FlatSpots)
 
 
 class Perception:
@@ -335,7 +338,7 @@ class Perception:
             view_xy,
             noise_m,
         )
-        shape, source, label, caption, top_open = fit
+        shape, source, label, caption, top_open, flat = fit
         return _Seen(
             info.object_name,
             label,
@@ -346,6 +349,7 @@ class Perception:
             per_cam,
             top_open=top_open,
             support=info.support,
+            flat=flat,
         )
 
     def _movable_fit(
@@ -375,7 +379,12 @@ class Perception:
             label, caption = mo.label, mo.caption(box.extents_m)
         else:
             label, caption = info.label, caption_words(info.label, "", box.extents_m)
-        return shape, source, label, caption, top_is_open(pts, box)
+        # where a suction cup could seal: asked only for a suction gripper (fingers need no
+        # flat spot, and the test costs a few SVDs per object)
+        flat = FlatSpots()
+        if self.embodiment.gripper == "vacuum":
+            flat = FlatSpots.of(pts, box, noise_m)
+        return shape, source, label, caption, top_is_open(pts, box), flat
 
     def _fixture(
         self,
@@ -460,12 +469,21 @@ class Perception:
             b = s.shape.box
             grasps = self._grasps.get(
                 node.id,
-                (b.center_m, b.extents_m, b.yaw_rad, obstacles, s.top_open),
+                (
+                    b.center_m,
+                    b.extents_m,
+                    b.yaw_rad,
+                    obstacles,
+                    s.top_open,
+                    s.flat.side,
+                    s.flat.top,
+                ),
                 grasp_candidates,
                 b,
                 obstacles,
                 self.embodiment,
                 s.top_open,
+                s.flat,
             )
             out.append(node.model_copy(update={"grasps": grasps}) if grasps else node)
         self._grasps.keep({n.id for n in nodes})
