@@ -38,14 +38,6 @@ MAX_NOISE_M = 0.0005
 SLAB_M = 0.01  # half-height of the side slab, and depth of the top slab
 
 
-def _bend_m(t: np.ndarray, d: np.ndarray, radius_m: float) -> float:
-    """The largest distance from the best plane the lip would see: |c|·r²/2 of the
-    least-squares `d = a + b t + c t²`."""
-    A = np.stack([np.ones_like(t), t, t * t], axis=1)
-    coef, *_ = np.linalg.lstsq(A, d, rcond=None)
-    return abs(float(coef[2])) * radius_m * radius_m / 2
-
-
 def side_flat_spot(
     points_m: np.ndarray, box: YawBox, radius_m: float = SUCTION_CUP_RADIUS_M
 ) -> bool | None:
@@ -88,7 +80,9 @@ def side_flat_spot(
 
 
 def _bends_m(t: np.ndarray, d: np.ndarray, inside: np.ndarray, radius_m: float) -> np.ndarray:
-    """`_bend_m` of each row's points (`inside`), from the normal equations of the fit."""
+    """(W,) per row of (W, N) positions `t` and deviations `d` (the points `inside` each
+    row): |c|·r²/2 of the least-squares `d = a + b t + c t²`, the largest distance from the
+    best plane the lip would see."""
     m = inside.astype(float)
     tk = [m]  # masked powers of t
     for _ in range(4):
@@ -113,13 +107,12 @@ def top_flat_spot(
     q = q[near]
     if len(q) < MIN_WINDOW_POINTS:
         return None
-    bends = []
-    for k in (0, 1):
-        t = q[:, k]
-        if t.max() - t.min() < COVER_SHARE * 2 * radius_m:
-            return None
-        bends.append(_bend_m(t, q[:, 2], radius_m))
-    return max(bends) <= SUCTION_FLATNESS_M
+    t = q[:, :2].T  # (2, N): across the top along box x, and along box y
+    if (t.max(axis=1) - t.min(axis=1) < COVER_SHARE * 2 * radius_m).any():
+        return None
+    d = np.broadcast_to(q[:, 2], t.shape)
+    bends = _bends_m(t, d, np.ones(t.shape, dtype=bool), radius_m)
+    return bool(bends.max() <= SUCTION_FLATNESS_M)
 
 
 @dataclass(frozen=True)
