@@ -12,7 +12,8 @@ controllers get `Observation`s (`mars_skills.sim.render.Cameras`) and propriocep
 from __future__ import annotations
 
 import math
-from collections.abc import Hashable
+from collections.abc import Hashable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -278,9 +279,8 @@ class World:
         if shift is not None and self.model.opt.enableflags & _SLEEP:
             # a sleeping scene computes its static bodies' poses once, at mj_resetData: the
             # fixtures noise just moved need one pass with sleep off
-            self.model.opt.enableflags &= ~_SLEEP
-            mujoco.mj_forward(self.model, self.data)
-            self.model.opt.enableflags |= _SLEEP
+            with self._sleep_off():
+                mujoco.mj_forward(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
         # let free objects settle onto their supports (scene files place them a hair above),
         # so contacts exist from the first snapshot on; then restart the clock
@@ -743,14 +743,20 @@ class World:
             self._scratch = mujoco.MjData(m)
         s = self._scratch
         s.qpos[:], s.mocap_pos[:], s.mocap_quat[:] = d.qpos, d.mocap_pos, d.mocap_quat
-        flags = m.opt.enableflags
-        m.opt.enableflags = flags & ~_SLEEP
-        try:
+        with self._sleep_off():
             mujoco.mj_kinematics(m, s)
             mujoco.mj_collision(m, s)
-        finally:
-            m.opt.enableflags = flags
         return s
+
+    @contextmanager
+    def _sleep_off(self) -> Iterator[None]:
+        """MuJoCo's sleep flag cleared for the block (every body computed), then restored."""
+        flags = self.model.opt.enableflags
+        self.model.opt.enableflags = flags & ~_SLEEP
+        try:
+            yield
+        finally:
+            self.model.opt.enableflags = flags
 
     def _near_pads(self) -> set[frozenset[str]]:
         """(object, robot) pairs for objects within `CONTACT_DIST_M` of a finger pad. A closed
